@@ -1,0 +1,170 @@
+"""One typed configuration for the whole system; its defaults are the paper's.
+
+Why one place: the paper's settings (640 px images, angular upsampling x4, the
+high-pass filter on, a hand-tuned gyro bias, no motion compensation) must be
+reproducible exactly, while every refinement we add is a named switch that is
+off in that configuration. A TOML file overrides any field; unknown keys are an
+error so that a typo never silently runs the defaults.
+
+Example ``fdrio.toml``::
+
+    [radar]
+    peak_refinement = "parabolic"
+    [kalman]
+    estimate_gyro_bias = true
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is invalid; the message names the key."""
+
+
+@dataclass
+class RadarConfig:
+    """Phase-correlation radar odometry front end."""
+
+    #: side of the square cartesian image, pixels (paper: 640)
+    image_size: int = 640
+    #: cartesian resolution in m/px; ``None`` takes the dataset's default
+    #: (Boreas 0.2384 as its devkit, which at 640 px spans about +-76 m)
+    resolution: float | None = None
+    #: angle-axis upsampling of the polar-warped magnitudes (paper: 4)
+    angular_upsample: int = 4
+    #: high-pass filter both images before the rotation step (paper: on)
+    high_pass: bool = True
+    #: apodisation window before the FFTs: "none" (paper) or "hann"
+    window: str = "none"
+    #: sub-pixel peak refinement: "none" (paper, integer argmax) or "parabolic"
+    peak_refinement: str = "none"
+    #: reject a registration whose peak quality is below this (0 = never, paper)
+    min_quality: float = 0.0
+    #: use every n-th scan (paper: 2 on Boreas, 1 on MulRan)
+    skip: int = 1
+
+
+@dataclass
+class KalmanConfig:
+    """The 5-state linear Kalman filter [vx, vy, wz, ax, ay]."""
+
+    #: gyro bias subtracted from the yaw rate through the control input, rad/s
+    #: (the paper's one per-dataset tuned parameter; 0 = no compensation)
+    gyro_bias: float = 0.0
+    #: estimate the gyro bias on line instead of using ``gyro_bias``
+    estimate_gyro_bias: bool = False
+    #: scale the radar measurement noise by the correlation peak quality
+    adaptive_radar_noise: bool = False
+    #: fuse the radar velocity measurements (off for the IMU-only ablation)
+    use_radar: bool = True
+    #: fuse the IMU samples (off for the radar-only ablations)
+    use_imu: bool = True
+    #: process noise spectral densities for [vx, vy, wz, ax, ay]
+    process_noise: tuple[float, float, float, float, float] = (0.5, 0.5, 0.05, 2.0, 2.0)
+    #: radar measurement noise standard deviations for (vx, vy, wz)
+    radar_noise: tuple[float, float, float] = (0.25, 0.25, 0.05)
+    #: IMU measurement noise standard deviations for (wz, ax, ay)
+    imu_noise: tuple[float, float, float] = (0.01, 0.3, 0.3)
+    #: initial state standard deviations
+    initial_std: tuple[float, float, float, float, float] = (1.0, 1.0, 0.1, 1.0, 1.0)
+
+
+@dataclass
+class StreamConfig:
+    """How the services talk over Zenoh."""
+
+    #: key-expression namespace: keys are ``fdrio/<vehicle>/...``
+    vehicle: str = "demo"
+    #: "lossless" (evaluation: reliable, blocking, nothing dropped) or
+    #: "live" (real sensors: newest scan wins, drops counted)
+    mode: str = "lossless"
+    #: replay speed: 1.0 real time, k for k x real time, 0 = as fast as the
+    #: pipeline takes it
+    rate: float = 0.0
+    #: parallel scan-processing worker processes in radar_odometry
+    workers: int = 2
+
+
+@dataclass
+class FdrioConfig:
+    """Everything the method and the services read."""
+
+    radar: RadarConfig = field(default_factory=RadarConfig)
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    stream: StreamConfig = field(default_factory=StreamConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _apply(section: Any, values: dict[str, Any], where: str) -> None:
+    names = {f.name: f for f in dataclasses.fields(section)}
+    for key, value in values.items():
+        if key not in names:
+            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(names))})")
+        current = getattr(section, key)
+        if isinstance(current, tuple):
+            if not isinstance(value, (list, tuple)) or len(value) != len(current):
+                raise ConfigError(f"{where}.{key}: expected a list of {len(current)} numbers, got {value!r}")
+            value = tuple(float(v) for v in value)
+        elif isinstance(current, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where}.{key}: expected true or false, got {value!r}")
+        elif isinstance(current, (int, float)) and not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}.{key}: expected a number, got {value!r}")
+        setattr(section, key, value)
+
+
+def config_from_dict(data: dict[str, Any], where: str = "config") -> FdrioConfig:
+    """Build a configuration from nested dicts (a parsed TOML file)."""
+    config = FdrioConfig()
+    sections = {f.name for f in dataclasses.fields(config)}
+    for name, values in data.items():
+        if name not in sections:
+            raise ConfigError(f"{where}: unknown section [{name}] (known: {', '.join(sorted(sections))})")
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where}: [{name}] must be a table")
+        _apply(getattr(config, name), values, f"{where} [{name}]")
+    validate(config)
+    return config
+
+
+def load_config(path: str | Path | None) -> FdrioConfig:
+    """Read a TOML configuration file; ``None`` gives the paper's defaults."""
+    if path is None:
+        return FdrioConfig()
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: configuration file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return config_from_dict(data, str(path))
+
+
+def validate(config: FdrioConfig) -> None:
+    """Reject values the method cannot run with, naming the key."""
+    r = config.radar
+    if r.image_size < 16 or r.image_size % 2:
+        raise ConfigError(f"radar.image_size must be an even number >= 16, got {r.image_size}")
+    if r.angular_upsample < 1:
+        raise ConfigError(f"radar.angular_upsample must be >= 1, got {r.angular_upsample}")
+    if r.window not in ("none", "hann"):
+        raise ConfigError(f"radar.window must be 'none' or 'hann', got {r.window!r}")
+    if r.peak_refinement not in ("none", "parabolic"):
+        raise ConfigError(f"radar.peak_refinement must be 'none' or 'parabolic', got {r.peak_refinement!r}")
+    if r.skip < 1:
+        raise ConfigError(f"radar.skip must be >= 1, got {r.skip}")
+    if r.resolution is not None and r.resolution <= 0:
+        raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
+    if config.stream.mode not in ("lossless", "live"):
+        raise ConfigError(f"stream.mode must be 'lossless' or 'live', got {config.stream.mode!r}")
+    if config.stream.rate < 0:
+        raise ConfigError(f"stream.rate must be >= 0, got {config.stream.rate}")

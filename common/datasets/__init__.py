@@ -1,0 +1,1 @@
+"""Dataset readers and writers (Boreas, MulRan, Oxford) behind one interface."""

@@ -1,0 +1,199 @@
+"""The one interface every dataset reader implements, and the records it yields.
+
+Why one interface: the odometry, the offline runner, the replay service and the
+simulator's round-trip tests all consume the same three streams (radar scans,
+IMU samples, ground-truth poses), whatever the dataset. The datasets differ in
+file layout, time units, scan-time meaning and frames; each reader converts to
+the conventions below, so nothing downstream knows which dataset it reads.
+
+Conventions (fixed for the whole library):
+
+* times are float seconds since the UNIX epoch;
+* ``RadarScan.timestamp`` is the time of the middle azimuth of the sweep
+  (row ``n_azimuths // 2 - 1``, which is Boreas' file-name row 199 of 400);
+* the body frame is the radar frame turned to x forward, y left, z up, yaw
+  counter-clockwise positive; IMU samples and ground truth are expressed in it
+  with the dataset's extrinsics applied;
+* ``RadarScan.azimuths`` keep the sensor's own angle (radians, clockwise from
+  forward as the Navtech spins): the polar-to-cartesian step owns that
+  convention.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class DatasetError(ValueError):
+    """A dataset file is missing, malformed or inconsistent.
+
+    The message always names the file (and the row, where there is one) and
+    says what is wrong, so a user can find and fix the bad item.
+    """
+
+
+@dataclass(frozen=True)
+class RadarScan:
+    """One polar sweep of a spinning radar, as decoded from the dataset."""
+
+    timestamp: float
+    azimuth_times: NDArray[np.float64]
+    azimuths: NDArray[np.float64]
+    power: NDArray[np.uint8]
+    range_resolution: float
+    range_offset: float
+    source: str = ""
+
+    @property
+    def n_azimuths(self) -> int:
+        return int(self.power.shape[0])
+
+    @property
+    def n_bins(self) -> int:
+        return int(self.power.shape[1])
+
+
+@dataclass(frozen=True)
+class ImuSeries:
+    """IMU samples in the body frame: yaw rate (rad/s), forward and lateral
+    acceleration (m/s^2), gravity removed from the horizontal axes."""
+
+    t: NDArray[np.float64]
+    wz: NDArray[np.float64]
+    ax: NDArray[np.float64]
+    ay: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def slice(self, t0: float, t1: float) -> "ImuSeries":
+        """Samples with ``t0 <= t <= t1`` (the paper clips the IMU to the radar span)."""
+        keep = (self.t >= t0) & (self.t <= t1)
+        return ImuSeries(self.t[keep], self.wz[keep], self.ax[keep], self.ay[keep])
+
+
+@dataclass(frozen=True)
+class PoseSeries:
+    """Planar poses of the body frame in a world frame (x, y in metres, yaw in
+    radians, counter-clockwise), with the dataset's own integer stamps kept so
+    that outputs keyed by them (the Boreas benchmark file) can be written."""
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    yaw: NDArray[np.float64]
+    stamps: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+@dataclass
+class InputReport:
+    """What a reader skipped, so a run can say so at the end instead of dying.
+
+    In strict mode the first problem raises :class:`DatasetError`; otherwise the
+    bad item is skipped, counted and its message kept.
+    """
+
+    strict: bool = False
+    problems: list[str] = field(default_factory=list)
+
+    def problem(self, message: str) -> None:
+        if self.strict:
+            raise DatasetError(message)
+        self.problems.append(message)
+
+    @property
+    def skipped(self) -> int:
+        return len(self.problems)
+
+    def summary(self) -> str:
+        if not self.problems:
+            return "no bad input"
+        head = "\n  ".join(self.problems[:10])
+        more = f"\n  ... and {len(self.problems) - 10} more" if len(self.problems) > 10 else ""
+        return f"skipped {len(self.problems)} bad item(s):\n  {head}{more}"
+
+
+class SequenceReader(abc.ABC):
+    """Opens one sequence folder laid out as the dataset ships it."""
+
+    #: short name of the format, e.g. ``"boreas"``
+    format_name: str = ""
+
+    def __init__(self, root: str | Path, *, strict: bool = False) -> None:
+        self.root = Path(root)
+        self.report = InputReport(strict=strict)
+
+    @property
+    def name(self) -> str:
+        """The sequence name (the folder name, as the datasets use it)."""
+        return self.root.name
+
+    @abc.abstractmethod
+    def scan_paths(self) -> list[Path]:
+        """Radar scan files in time order."""
+
+    @abc.abstractmethod
+    def read_scan(self, path: Path) -> RadarScan:
+        """Decode one scan; raises :class:`DatasetError` naming the file."""
+
+    @abc.abstractmethod
+    def imu(self) -> ImuSeries | None:
+        """All IMU samples in time order, or ``None`` if the dataset has none."""
+
+    @abc.abstractmethod
+    def ground_truth(self) -> PoseSeries | None:
+        """Ground-truth body poses, or ``None`` where the sequence has none."""
+
+    def scans(self) -> Iterator[RadarScan]:
+        """Decode every scan in time order, skipping (and reporting) bad ones."""
+        last_time = -np.inf
+        for path in self.scan_paths():
+            try:
+                scan = self.read_scan(path)
+            except DatasetError as err:
+                self.report.problem(str(err))
+                continue
+            if scan.timestamp <= last_time:
+                self.report.problem(f"{path}: scan time {scan.timestamp:.6f} s does not come after the previous scan")
+                continue
+            last_time = scan.timestamp
+            yield scan
+
+
+class SequenceWriter(abc.ABC):
+    """Writes a sequence in a dataset's own file layout (the simulator's output).
+
+    ``reader(writer(x)) == x``: a writer takes the same body-frame records a
+    reader yields and applies the inverse of every conversion the reader does
+    (extrinsics, time units, scan-time convention), so that the readers that
+    serve real data are the ones the simulator's sequences test.
+    """
+
+    format_name: str = ""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+
+    @abc.abstractmethod
+    def write_scan(self, scan: RadarScan) -> Path:
+        """Write one radar scan file and return its path."""
+
+    @abc.abstractmethod
+    def write_imu(self, imu: ImuSeries) -> None:
+        """Write the IMU file (body-frame samples, converted to the dataset's frame)."""
+
+    @abc.abstractmethod
+    def write_ground_truth(self, gt: PoseSeries) -> None:
+        """Write the ground-truth file(s)."""
+
+    def finish(self) -> None:
+        """Write whatever indexes the scans (stamp lists, calibration); default: nothing."""

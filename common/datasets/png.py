@@ -1,0 +1,56 @@
+"""8-bit grayscale PNG file I/O with errors that name the file.
+
+Why a module of its own: every radar format here stores scans as 8-bit PNGs,
+and every reader must turn a missing, truncated or non-PNG file into a
+:class:`DatasetError` instead of OpenCV's silent ``None``. Writing uses one
+fixed compression level so the simulator's output is the same bytes for the
+same seed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .base import DatasetError
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"IEND\xaeB`\x82"
+_COMPRESSION = 3
+
+
+def read_gray_png(path: Path) -> NDArray[np.uint8]:
+    """Decode a single-channel 8-bit PNG."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: file not found") from None
+    except OSError as err:
+        raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
+    if not data.startswith(_PNG_SIGNATURE):
+        raise DatasetError(f"{path}: not a PNG file")
+    if _PNG_END not in data[-64:]:
+        raise DatasetError(f"{path}: truncated PNG (no end chunk; {len(data)} bytes)")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DatasetError(f"{path}: corrupt PNG (cannot be decoded)")
+    if image.ndim != 2 or image.dtype != np.uint8:
+        raise DatasetError(f"{path}: expected an 8-bit grayscale PNG, got shape {image.shape} {image.dtype}")
+    return image
+
+
+def encode_gray_png(image: NDArray[np.uint8]) -> bytes:
+    """Encode a 2-D uint8 array as PNG bytes (deterministic)."""
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image), [cv2.IMWRITE_PNG_COMPRESSION, _COMPRESSION])
+    if not ok:
+        raise ValueError(f"cannot encode an array of shape {image.shape} as PNG")
+    return buf.tobytes()
+
+
+def write_gray_png(path: Path, image: NDArray[np.uint8]) -> None:
+    """Write a 2-D uint8 array as a PNG file, creating the folder."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(encode_gray_png(image))

@@ -1,0 +1,1 @@
+"""KITTI drift metrics, trajectory file formats, plots and reports."""

@@ -1,0 +1,1 @@
+"""Phase-correlation radar odometry: polar to cartesian, rotation, translation."""

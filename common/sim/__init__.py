@@ -1,0 +1,1 @@
+"""A radar + IMU simulator that writes the real datasets' file layouts."""

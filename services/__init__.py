@@ -1,0 +1,1 @@
+"""Thin Zenoh service processes: subscribe, call the library, publish."""
