@@ -54,6 +54,9 @@ class RadarConfig:
 class KalmanConfig:
     """The 5-state linear Kalman filter [vx, vy, wz, ax, ay]."""
 
+    #: run the filter at all; False integrates the raw radar registrations
+    #: (the paper's "Radar Only" ablation, test #1)
+    enabled: bool = True
     #: gyro bias subtracted from the yaw rate through the control input, rad/s
     #: (the paper's one per-dataset tuned parameter; 0 = no compensation)
     gyro_bias: float = 0.0

@@ -145,6 +145,15 @@ class SequenceReader(abc.ABC):
     def read_scan(self, path: Path) -> RadarScan:
         """Decode one scan; raises :class:`DatasetError` naming the file."""
 
+    def scan_time(self, path: Path) -> float:
+        """The scan's timestamp (middle azimuth) as cheaply as the format allows.
+
+        Used to order scans against IMU samples before any scan is decoded (so
+        that decoding can run in parallel workers). Readers whose file names
+        carry a stamp override this; the default decodes the file.
+        """
+        return self.read_scan(path).timestamp
+
     @abc.abstractmethod
     def imu(self) -> ImuSeries | None:
         """All IMU samples in time order, or ``None`` if the dataset has none."""
