@@ -76,6 +76,13 @@ class KalmanConfig:
     imu_noise: tuple[float, float, float] = (0.01, 0.3, 0.3)
     #: initial state standard deviations
     initial_std: tuple[float, float, float, float, float] = (1.0, 1.0, 0.1, 1.0, 1.0)
+    #: with ``estimate_gyro_bias``: initial standard deviation of the bias, rad/s
+    gyro_bias_initial_std: float = 0.01
+    #: with ``estimate_gyro_bias``: random-walk spectral density of the bias, rad^2/s^3
+    gyro_bias_noise: float = 1e-8
+    #: body-frame kinematics dv/dt = a - w x v in the prediction (paper: off),
+    #: so the centripetal acceleration of a turn is not integrated into vy
+    rotating_frame: bool = False
 
 
 @dataclass

@@ -1,0 +1,201 @@
+"""The paper's 5-state linear Kalman filter fusing radar odometry and the IMU.
+
+State ``x = [vx, vy, wz, ax, ay]`` in the body frame (x forward, y left, yaw
+counter-clockwise), constant-acceleration process model, two measurement
+models: ``H_radar`` picks (vx, vy, wz), ``H_imu`` picks (wz, ax, ay).
+
+Timing (asynchronous fusion). The paper runs "update, then predict" on every
+measurement. The horizon of that predict is the time to the *next*
+measurement, which is unknown when the update runs, so this class does the
+same arithmetic in the standard equivalent order: a measurement stamped ``t``
+first predicts the state from :attr:`FusionFilter.time` to ``t``, then
+applies the update. :attr:`state` is therefore always the posterior at
+:attr:`time`, the time of the last measurement. The very first measurement
+(or ``t0``) only sets the clock. Measurements must come in time order: an
+older one raises ``ValueError`` rather than being silently mis-predicted.
+
+Process noise. ``KalmanConfig.process_noise`` are continuous-time spectral
+densities ``q`` of white noise driving each state's derivative (velocity
+noise on vx, vy, wz; white jerk on ax, ay). ``Q`` is the exact integral
+``int_0^dt Phi(s) Qc Phi(s)^T ds`` of that model, which for the
+velocity/acceleration pairs is ``[[qv dt + qa dt^3/3, qa dt^2/2],
+[qa dt^2/2, qa dt]]``. Why exact rather than ``Qc dt``: events are spaced
+unevenly (200 Hz IMU, 4 Hz radar, dropped scans), and with the exact form the
+covariance after two half steps equals the covariance after one full step, so
+the filter does not depend on how the events happen to be spaced.
+
+Gyro bias. The paper feeds the hand-tuned bias ``b`` as a constant control
+input. Taken literally as ``x' = F x - B b`` on every predict, the amount
+removed depends on the Kalman gain (at steady state the posterior yaw rate is
+``z - b (1 - K) / K``), so the tuned number is not the sensor's bias. We apply
+the same constant input where it removes exactly ``b``: on the gyro channel of
+the IMU measurement (``z_wz - b``, the feed-through ``D u`` of the control
+input). This is also exactly what the 6-state filter below reduces to when its
+bias is known with certainty, so the two modes share one meaning of ``b``.
+
+Beyond the paper (both off by default, so the paper's filter is unchanged):
+
+* ``estimate_gyro_bias``: a 6th state ``b`` (random walk, density
+  ``gyro_bias_noise``, start ``gyro_bias`` +- ``gyro_bias_initial_std``); the
+  gyro measures ``wz + b``, the radar measures ``wz``. Chosen over a separate
+  slow estimator (e.g. low-pass of radar wz - gyro wz) because the filter
+  already knows how much to trust each yaw rate at each instant, and the bias
+  becomes observable exactly when radar and gyro disagree consistently.
+* ``adaptive_radar_noise``: the radar covariance is scaled by
+  ``(q_mean / q)^2``, clipped to [1/4, 100], where ``q`` is this scan's
+  correlation-peak quality and ``q_mean`` the mean quality of the earlier
+  scans (the first scan keeps the configured noise). Scale-free (the mapping needs no knowledge of the quality's
+  units): a typical scan keeps the configured noise, a scan with half the
+  usual peak gets twice the standard deviation; the clip keeps one freak peak
+  from freezing or ignoring the radar.
+* ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
+  (``dvx/dt = ax + wz vy``, ``dvy/dt = ay - wz vx``); an accelerometer in a
+  turn measures the centripetal acceleration, which the paper's model would
+  integrate into a growing lateral velocity. The term uses the current yaw
+  rate estimate, so ``F`` stays linear in the velocities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from numpy.typing import NDArray
+
+from ..config import KalmanConfig
+
+FloatArray = NDArray[np.float64]
+
+#: state indices
+VX, VY, WZ, AX, AY, BIAS = range(6)
+#: bounds of the adaptive radar noise variance scale (1/2x .. 10x the std)
+_QUALITY_SCALE_MIN = 0.25
+_QUALITY_SCALE_MAX = 100.0
+
+
+def _selector(rows: tuple[int, ...], dim_x: int) -> FloatArray:
+    h = np.zeros((len(rows), dim_x))
+    h[np.arange(len(rows)), rows] = 1.0
+    return h
+
+
+class FusionFilter:
+    """Linear KF, x = [vx, vy, wz, ax, ay] (plus the gyro bias when
+    ``estimate_gyro_bias``), one update per measurement of either sensor,
+    covariance update in Joseph form (filterpy's), the paper's printed
+    ``P - K H x`` being a typo for ``(I - K H) P``."""
+
+    def __init__(self, config: KalmanConfig, t0: float | None = None) -> None:
+        self._config = config
+        self._estimate_bias = config.estimate_gyro_bias
+        dim_x = 6 if self._estimate_bias else 5
+        self._kf = KalmanFilter(dim_x=dim_x, dim_z=3)
+        std = list(config.initial_std)
+        self._kf.x = np.zeros((dim_x, 1))
+        if self._estimate_bias:
+            std.append(config.gyro_bias_initial_std)
+            self._kf.x[BIAS, 0] = config.gyro_bias
+        self._kf.P = np.diag(np.square(std))
+        self._q = np.array(config.process_noise, dtype=np.float64)
+        self._h_radar = _selector((VX, VY, WZ), dim_x)
+        self._h_imu = _selector((WZ, AX, AY), dim_x)
+        if self._estimate_bias:
+            self._h_imu[0, BIAS] = 1.0
+        self._r_radar = np.diag(np.square(config.radar_noise))
+        self._r_imu = np.diag(np.square(config.imu_noise))
+        self._time = t0
+        self._quality_sum = 0.0
+        self._quality_count = 0
+
+    # -- public API -----------------------------------------------------
+    @property
+    def state(self) -> FloatArray:
+        """[vx, vy, wz, ax, ay], the posterior at :attr:`time`."""
+        return self._kf.x[:5, 0].copy()
+
+    @property
+    def covariance(self) -> FloatArray:
+        """5x5 covariance of :attr:`state`."""
+        return self._kf.P[:5, :5].copy()
+
+    @property
+    def time(self) -> float:
+        """Time of the last measurement (``nan`` before the first one)."""
+        return float("nan") if self._time is None else self._time
+
+    @property
+    def gyro_bias(self) -> float:
+        """The bias removed from the gyro: estimated, or the configured one."""
+        if self._estimate_bias:
+            return float(self._kf.x[BIAS, 0])
+        return self._config.gyro_bias
+
+    def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:
+        """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame)."""
+        self._predict_to(t)
+        gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
+        self._kf.update(np.array([[gyro], [ax], [ay]]), R=self._r_imu, H=self._h_imu)
+
+    def process_radar(self, t: float, vx: float, vy: float, wz: float, quality: float) -> None:
+        """Fuse one radar odometry velocity; ``quality`` is the correlation
+        peak figure, used only with ``adaptive_radar_noise``."""
+        self._predict_to(t)
+        self._kf.update(np.array([[vx], [vy], [wz]]), R=self._radar_noise(quality), H=self._h_radar)
+
+    # -- model ----------------------------------------------------------
+    def transition(self, dt: float) -> FloatArray:
+        """State transition over ``dt`` (constant acceleration)."""
+        f = np.eye(self._kf.dim_x)
+        f[VX, AX] = f[VY, AY] = dt
+        if self._config.rotating_frame:
+            wz = float(self._kf.x[WZ, 0])
+            f[VX, VY] = wz * dt
+            f[VY, VX] = -wz * dt
+        return f
+
+    def process_covariance(self, dt: float) -> FloatArray:
+        """Exact discrete process noise of the white-noise model over ``dt``."""
+        q = np.zeros((self._kf.dim_x, self._kf.dim_x))
+        qv = self._q[[VX, VY, WZ]]
+        qa = self._q[[AX, AY]]
+        q[[VX, VY, WZ], [VX, VY, WZ]] = qv * dt
+        for v, a, qa_i in ((VX, AX, qa[0]), (VY, AY, qa[1])):
+            q[v, v] += qa_i * dt**3 / 3.0
+            q[v, a] = q[a, v] = qa_i * dt**2 / 2.0
+            q[a, a] = qa_i * dt
+        if self._estimate_bias:
+            q[BIAS, BIAS] = self._config.gyro_bias_noise * dt
+        return q
+
+    def _predict_to(self, t: float) -> None:
+        if self._time is None:
+            self._time = float(t)
+            return
+        dt = float(t) - self._time
+        if dt < 0.0:
+            raise ValueError(
+                f"measurement at t={t:.6f} s is older than the filter time {self._time:.6f} s: "
+                "feed measurements in time order"
+            )
+        if dt > 0.0:
+            self._kf.predict(F=self.transition(dt), Q=self.process_covariance(dt))
+            self._time = float(t)
+
+    def _radar_noise(self, quality: float) -> FloatArray:
+        if not self._config.adaptive_radar_noise:
+            return self._r_radar
+        quality = float(quality)
+        typical = self._quality_sum / self._quality_count if self._quality_count else quality
+        scale = quality_noise_scale(quality, typical)
+        if quality > 0.0 and np.isfinite(quality):
+            self._quality_sum += quality
+            self._quality_count += 1
+        return self._r_radar * scale
+
+
+def quality_noise_scale(quality: float, typical: float) -> float:
+    """Factor on the radar noise *variance* for a scan of peak ``quality`` when
+    the scans so far averaged ``typical``: ``(typical / quality)^2``, clipped
+    to [1/4, 100]; a non-positive or non-finite quality gets the maximum."""
+    if not (quality > 0.0 and np.isfinite(quality)) or not (typical > 0.0 and np.isfinite(typical)):
+        return _QUALITY_SCALE_MAX
+    return float(np.clip((typical / quality) ** 2, _QUALITY_SCALE_MIN, _QUALITY_SCALE_MAX))
