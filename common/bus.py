@@ -1,0 +1,344 @@
+"""The Zenoh transport, and the small runtime every service shares.
+
+Why the only module that imports zenoh: the algorithms, the offline runner and
+the tests of the method never need a network stack, and a change of zenoh's
+API touches one file. Services see :class:`Bus` (a session of one service with
+its liveliness token and status reporting), publishers that take
+:class:`fdrio.messages.Message` objects, and receivers that hand raw payloads
+to the service thread (decoding, and counting rejected payloads, is the
+service's job, so a bad message never breaks zenoh's callback thread).
+
+Delivery modes (``StreamConfig.mode``):
+
+* ``lossless``: reliable, ``CongestionControl.BLOCK``; the sender waits for its
+  consumers' liveliness tokens before the first put (readiness handshake) and
+  ends with an end-of-stream marker, so nothing is lost at either end;
+* ``live``: data publishers drop on congestion and the odometry input keeps only
+  the newest scan (:class:`Latest`); every overwritten scan is counted.
+
+Control messages (init, end of stream, status) are always reliable and
+blocking, so a run's start and end are never dropped in either mode.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import signal
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import zenoh
+
+from .messages import Keys, Message, Status, encode
+
+#: the port a service connects to when nothing else is configured (zenoh's own default)
+DEFAULT_PORT = 7447
+
+
+class BusError(RuntimeError):
+    """The session could not be opened or a peer did not appear in time."""
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    """Where a session listens and connects.
+
+    Default: peer mode on loopback with explicit endpoints and multicast
+    scouting off, so a test or a laptop run never talks to anything else. A
+    zenoh json5 file (``zenoh_config``) replaces these defaults entirely: that
+    is how a deployment picks client/router mode, TLS or other interfaces.
+    """
+
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = (f"tcp/127.0.0.1:{DEFAULT_PORT}",)
+    zenoh_config: Path | None = None
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on right now (for ``fdrio up``
+    and tests, which must never collide with a real deployment's 7447)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def loopback(port: int, *, hub: bool) -> BusSettings:
+    """Settings for one process of a loopback run: the hub listens on ``port``,
+    every other process connects to it (and zenoh's gossip then links the
+    peers directly)."""
+    endpoint = f"tcp/127.0.0.1:{port}"
+    if hub:
+        return BusSettings(listen=(endpoint,), connect=())
+    return BusSettings(listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+
+
+def zenoh_config(settings: BusSettings) -> zenoh.Config:
+    """The zenoh configuration for these settings."""
+    if settings.zenoh_config is not None:
+        path = Path(settings.zenoh_config)
+        if not path.is_file():
+            raise BusError(f"{path}: zenoh configuration file not found")
+        try:
+            return zenoh.Config.from_file(str(path))
+        except Exception as err:  # zenoh raises ZError for syntax and schema problems
+            raise BusError(f"{path}: not a valid zenoh configuration: {err}") from None
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps("peer"))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    return config
+
+
+def open_session(settings: BusSettings) -> zenoh.Session:
+    try:
+        return zenoh.open(zenoh_config(settings))
+    except BusError:
+        raise
+    except Exception as err:
+        raise BusError(f"cannot open a zenoh session (listen {settings.listen}, connect {settings.connect}): {err}") from None
+
+
+class Publisher:
+    """Puts messages on one key; counts what it sent."""
+
+    def __init__(self, publisher: Any) -> None:
+        self._publisher = publisher
+        self.sent = 0
+
+    def put(self, message: Message) -> None:
+        self._publisher.put(encode(message))
+        self.sent += 1
+
+
+class Inbox:
+    """FIFO of (key, payload) from any number of subscriptions, in arrival order
+    (zenoh keeps one sender's order on one link, and :meth:`Bus.subscribe`
+    enqueues on zenoh's own thread, so a service sees each sender's messages,
+    across keys, in the order they were put)."""
+
+    def __init__(self) -> None:
+        self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+
+    def push(self, key: str, payload: bytes) -> None:
+        self._queue.put((key, payload))
+
+    def get(self, timeout: float) -> tuple[str, bytes] | None:
+        try:
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+
+class Latest:
+    """A ring of one: the newest payload wins, each overwritten one is counted.
+
+    This is zenoh's ``RingChannel(1)`` semantics, kept on the Python side so the
+    service can wait with a timeout (and stop promptly) and knows exactly how
+    many scans it dropped.
+    """
+
+    def __init__(self) -> None:
+        self._item: tuple[str, bytes] | None = None
+        self._cond = threading.Condition()
+        self.dropped = 0
+
+    def push(self, key: str, payload: bytes) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = (key, payload)
+            self._cond.notify()
+
+    def get(self, timeout: float) -> tuple[str, bytes] | None:
+        with self._cond:
+            if self._item is None:
+                self._cond.wait(timeout)
+            item, self._item = self._item, None
+            return item
+
+
+class AliveSet:
+    """The services whose liveliness tokens are currently present."""
+
+    def __init__(self, prefix: str) -> None:
+        self._prefix = prefix
+        self._names: set[str] = set()
+        self._cond = threading.Condition()
+
+    def on_sample(self, sample: Any) -> None:
+        name = str(sample.key_expr)[len(self._prefix):]
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._names.add(name)
+            else:
+                self._names.discard(name)
+            self._cond.notify_all()
+
+    def names(self) -> set[str]:
+        with self._cond:
+            return set(self._names)
+
+    def wait_for(self, names: Iterable[str], timeout: float, stop: threading.Event | None = None) -> set[str]:
+        """Wait until every name is alive; returns the ones still missing."""
+        wanted = set(names)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not wanted <= self._names and time.monotonic() < deadline and not (stop and stop.is_set()):
+                self._cond.wait(min(0.1, max(0.0, deadline - time.monotonic())))
+            return wanted - self._names
+
+
+@dataclass
+class ServiceStats:
+    """Counters a service reports in its status messages."""
+
+    counts: dict[str, int] = field(default_factory=dict)
+    state: str = "starting"
+    _latency_sum: float = 0.0
+    _latency_n: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def add(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self.counts[name] = self.counts.get(name, 0) + n
+
+    def set(self, name: str, value: int) -> None:
+        with self._lock:
+            self.counts[name] = value
+
+    def latency(self, seconds: float) -> None:
+        with self._lock:
+            self._latency_sum += seconds
+            self._latency_n += 1
+
+    def snapshot(self) -> tuple[dict[str, int], float]:
+        """Counts so far and the mean latency since the previous snapshot."""
+        with self._lock:
+            mean = self._latency_sum / self._latency_n if self._latency_n else 0.0
+            self._latency_sum, self._latency_n = 0.0, 0
+            return dict(self.counts), mean
+
+
+class Bus:
+    """One service's zenoh session: its publishers, subscriptions, liveliness
+    token and ~1 Hz status messages."""
+
+    def __init__(self, settings: BusSettings, vehicle: str, service: str, mode: str = "lossless") -> None:
+        if mode not in ("lossless", "live"):
+            raise ValueError(f"delivery mode must be 'lossless' or 'live', got {mode!r}")
+        self.keys = Keys(vehicle)
+        self.service = service
+        self.mode = mode
+        self.stats = ServiceStats()
+        self._session = open_session(settings)
+        self._declared: list[Any] = []
+        self._status_seq = 0
+        self._status_pub: Publisher | None = None
+        self._status_stop = threading.Event()
+        self._status_thread: threading.Thread | None = None
+        self._alive: AliveSet | None = None
+
+    # --- publishing ----------------------------------------------------------
+    def publisher(self, key: str, *, control: bool = False) -> Publisher:
+        """A publisher with the delivery mode's QoS (``control``: always lossless)."""
+        lossless = control or self.mode == "lossless"
+        publisher = self._session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP,
+            reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
+        )
+        self._declared.append(publisher)
+        return Publisher(publisher)
+
+    # --- receiving -----------------------------------------------------------
+    def subscribe(self, key: str, sink: Callable[[str, bytes], None]) -> None:
+        """Deliver every sample on ``key`` to ``sink(key, payload)`` (zenoh's thread)."""
+
+        def on_sample(sample: Any) -> None:
+            sink(str(sample.key_expr), sample.payload.to_bytes())
+
+        # Run directly on zenoh's receiving thread (the sinks only enqueue): the
+        # default runs each subscriber's callback on a Python thread of its own,
+        # which reorders messages across keys (an end-of-stream marker would
+        # overtake the last data).
+        handler = zenoh.handlers.Callback(on_sample, indirect=False)
+        self._declared.append(self._session.declare_subscriber(key, handler))
+
+    def inbox(self, *keys: str) -> Inbox:
+        box = Inbox()
+        for key in keys:
+            self.subscribe(key, box.push)
+        return box
+
+    # --- liveliness ----------------------------------------------------------
+    def announce(self) -> None:
+        """Declare this service alive: call it after every subscription is
+        declared, so a peer that sees the token can publish to it."""
+        self._declared.append(self._session.liveliness().declare_token(self.keys.alive(self.service)))
+
+    def alive(self) -> AliveSet:
+        """The set of live services in this namespace, kept up to date."""
+        if self._alive is None:
+            self._alive = AliveSet(self.keys.alive(""))
+            self._declared.append(
+                self._session.liveliness().declare_subscriber(self.keys.alive_all, self._alive.on_sample, history=True)
+            )
+        return self._alive
+
+    def wait_for(self, services: Iterable[str], timeout: float, stop: threading.Event | None = None) -> None:
+        """The readiness handshake: block until those services are alive."""
+        missing = self.alive().wait_for(services, timeout, stop)
+        if missing and not (stop and stop.is_set()):
+            raise BusError(f"{self.service}: no liveliness token from {sorted(missing)} within {timeout:.0f} s")
+
+    # --- status --------------------------------------------------------------
+    def start_status(self, period: float = 1.0) -> None:
+        """Publish this service's status every ``period`` seconds (and at close)."""
+        self._status_pub = self.publisher(self.keys.status(self.service), control=True)
+        self._status_thread = threading.Thread(target=self._status_loop, args=(period,), daemon=True)
+        self._status_thread.start()
+
+    def publish_status(self) -> None:
+        if self._status_pub is None:
+            return
+        counts, latency = self.stats.snapshot()
+        self._status_pub.put(Status(self._status_seq, time.time(), self.service, counts, latency, self.stats.state))
+        self._status_seq += 1
+
+    def _status_loop(self, period: float) -> None:
+        while not self._status_stop.wait(period):
+            self.publish_status()
+
+    def close(self, linger: float = 0.2) -> None:
+        """Final status, then undeclare everything and close the session.
+
+        ``linger`` leaves zenoh time to flush what was put last (the
+        end-of-stream marker) before the links go down."""
+        self._status_stop.set()
+        if self._status_thread is not None:
+            self._status_thread.join()
+            self.publish_status()
+        time.sleep(linger)
+        for entity in reversed(self._declared):
+            entity.undeclare()
+        self._declared.clear()
+        self._session.close()
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, so a service loop ends cleanly
+    (final status, end of stream, session closed) instead of dying mid-put."""
+    stop = threading.Event()
+
+    def handler(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop

@@ -1,0 +1,322 @@
+"""Every key expression and every message the services exchange, and their codec.
+
+Why one module: the replay, odometry, fusion and logger processes (and the
+MCAP log read back months later) must agree on names, fields, dtypes and shapes.
+Keeping them here, with one schema version, means a field is added in one
+place and an old or foreign message is recognised as such instead of being
+misread.
+
+Wire format: a msgpack map ``{"schema": <name>, "version": <int>, <fields>}``;
+numpy arrays travel as ``{"dtype": str, "shape": [..], "data": raw bytes}``
+(C order, little endian). :func:`decode` checks the schema, the version, every
+field's type and every array's dtype and shape, and raises
+:class:`MessageError` otherwise: the services count that as a rejected
+message and carry on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import msgpack
+import numpy as np
+from numpy.typing import NDArray
+
+#: bumped whenever a field changes meaning, is added or removed
+SCHEMA_VERSION = 1
+
+#: the service whose end-of-stream marker ends a run (the last in the chain
+#: replay -> radar_odometry -> fusion); the logger finishes its file on it
+FINAL_EOS_SOURCE = "fusion"
+
+
+class MessageError(ValueError):
+    """A payload is not a message this version understands (the reason says why)."""
+
+
+class Keys:
+    """The key expressions of one vehicle's namespace ``fdrio/<vehicle>/``."""
+
+    def __init__(self, vehicle: str) -> None:
+        if not vehicle or any(c in vehicle for c in "/*$?#"):
+            raise ValueError(f"vehicle name {vehicle!r} must be a non-empty key-expression chunk (no / * $ ? #)")
+        self.root = f"fdrio/{vehicle}"
+        self.scan = f"{self.root}/radar/scan"
+        self.imu = f"{self.root}/imu"
+        self.odom_radar = f"{self.root}/odom/radar"
+        self.state = f"{self.root}/state"
+        self.pose = f"{self.root}/pose"
+        self.init = f"{self.root}/init"
+        self.eos = f"{self.root}/eos"
+        #: every data and status key (what the logger records)
+        self.all = f"{self.root}/**"
+        self.status_all = f"{self.root}/status/*"
+        #: liveliness tokens live outside the data keys so ``all`` never sees them
+        self.alive_all = f"{self.root}/alive/*"
+
+    def status(self, service: str) -> str:
+        return f"{self.root}/status/{service}"
+
+    def alive(self, service: str) -> str:
+        return f"{self.root}/alive/{service}"
+
+
+def _array(dtype: str, ndim: int) -> Any:
+    """Field marker: a numpy array of this dtype and number of dimensions."""
+    return field(metadata={"dtype": np.dtype(dtype), "ndim": ndim})
+
+
+@dataclass(frozen=True)
+class Message:
+    """Base of every message: ``seq`` counts per stream, ``t`` is the sensor
+    time (float seconds, UNIX epoch) or, for service messages, the wall clock."""
+
+    SCHEMA: ClassVar[str] = ""
+    seq: int
+    t: float
+
+    def check(self) -> None:
+        """Cross-field shape rules beyond each field's own type (override)."""
+
+
+@dataclass(frozen=True)
+class Init(Message):
+    """Start of a replay: the initial pose (ground truth at the first scan) and
+    what the consumers need before the first scan."""
+
+    SCHEMA: ClassVar[str] = "fdrio.Init"
+    x: float
+    y: float
+    yaw: float
+    sequence: str
+    format_name: str
+    #: cartesian image resolution the odometry must use, m/px
+    resolution: float
+    n_scans: int
+    n_imu: int
+
+
+@dataclass(frozen=True)
+class Scan(Message):
+    """One decoded radar sweep (``t`` = RadarScan.timestamp, the middle azimuth).
+
+    ``error`` non-empty means the replay could not read the file: the arrays are
+    empty and the odometry answers with an explicit "none" measurement, as the
+    offline run does, so every scan sequence number is accounted for.
+    """
+
+    SCHEMA: ClassVar[str] = "fdrio.RadarScan"
+    #: ordering key of the merged event stream (ScanEvent.time)
+    time: float
+    #: number of IMU events before this scan in the merged stream
+    imu_before: int
+    power: NDArray[np.uint8] = _array("uint8", 2)
+    azimuths: NDArray[np.float64] = _array("float64", 1)
+    azimuth_times: NDArray[np.float64] = _array("float64", 1)
+    range_resolution: float = 0.0
+    range_offset: float = 0.0
+    source: str = ""
+    error: str = ""
+
+    def check(self) -> None:
+        n_az = self.power.shape[0]
+        if self.azimuths.shape != (n_az,) or self.azimuth_times.shape != (n_az,):
+            raise MessageError(
+                f"{self.SCHEMA}: power has {n_az} azimuth rows but azimuths {self.azimuths.shape} "
+                f"and azimuth_times {self.azimuth_times.shape}"
+            )
+        if not self.error and n_az == 0:
+            raise MessageError(f"{self.SCHEMA}: empty scan without an error")
+
+
+@dataclass(frozen=True)
+class Imu(Message):
+    """One IMU sample in the body frame (FLU, yaw CCW)."""
+
+    SCHEMA: ClassVar[str] = "fdrio.Imu"
+    wz: float
+    ax: float
+    ay: float
+    #: number of scan events before this sample in the merged stream
+    radar_before: int
+
+
+@dataclass(frozen=True)
+class OdomRadar(Message):
+    """The radar branch's output for one scan (``seq`` = the scan's seq).
+
+    ``kind`` is "measurement" (the fields below hold a RadarMeasurement) or
+    "none" (first scan, unreadable or unregistrable scan: the filter only
+    integrates up to ``t``). ``t`` is the time the fusion step is stamped with.
+    """
+
+    SCHEMA: ClassVar[str] = "fdrio.OdomRadar"
+    kind: str
+    imu_before: int
+    t_prev: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+    quality: float = 0.0
+    accepted: bool = False
+    dx: float = 0.0
+    dy: float = 0.0
+    dyaw: float = 0.0
+    registration_quality: float = 0.0
+    #: seconds from the scan's arrival at the service to this output
+    latency: float = 0.0
+    error: str = ""
+
+    def check(self) -> None:
+        if self.kind not in ("measurement", "none"):
+            raise MessageError(f"{self.SCHEMA}: kind must be 'measurement' or 'none', got {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class State(Message):
+    """The filter state [vx, vy, wz, ax, ay] right after one event."""
+
+    SCHEMA: ClassVar[str] = "fdrio.State"
+    state: NDArray[np.float64] = _array("float64", 1)
+    #: "imu" or "radar": the event that produced it
+    source: str = ""
+
+    def check(self) -> None:
+        if self.state.shape != (5,):
+            raise MessageError(f"{self.SCHEMA}: state must have shape (5,), got {self.state.shape}")
+
+
+@dataclass(frozen=True)
+class Pose(Message):
+    """The integrated planar pose of the body in the world frame."""
+
+    SCHEMA: ClassVar[str] = "fdrio.Pose"
+    x: float
+    y: float
+    yaw: float
+    #: "imu" or "radar" (the radar ones are the poses at the scan timestamps)
+    source: str
+
+
+@dataclass(frozen=True)
+class Eos(Message):
+    """End of stream from one service, with what it sent (``t`` wall clock)."""
+
+    SCHEMA: ClassVar[str] = "fdrio.Eos"
+    source: str
+    counts: dict[str, int]
+
+
+@dataclass(frozen=True)
+class Status(Message):
+    """About once a second from each service (``t`` wall clock)."""
+
+    SCHEMA: ClassVar[str] = "fdrio.Status"
+    service: str
+    #: messages in / out, drops, rejected messages, ... by name
+    counts: dict[str, int]
+    #: mean processing latency over the last period, seconds (0 when idle)
+    latency: float
+    state: str
+
+
+MESSAGE_TYPES: dict[str, type[Message]] = {
+    cls.SCHEMA: cls for cls in (Init, Scan, Imu, OdomRadar, State, Pose, Eos, Status)
+}
+
+
+def is_final_eos(message: Message) -> bool:
+    """True for the marker after which a run has produced everything."""
+    return isinstance(message, Eos) and message.source == FINAL_EOS_SOURCE
+
+
+# --- codec -------------------------------------------------------------------
+
+
+def _pack_value(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        array = np.ascontiguousarray(value)
+        little = array.dtype.newbyteorder("<") if array.dtype.byteorder == ">" else array.dtype
+        return {"dtype": little.str, "shape": list(array.shape), "data": array.astype(little, copy=False).tobytes()}
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def encode(message: Message) -> bytes:
+    """Serialise a message (validated first, so a bad one never leaves)."""
+    message.check()
+    payload: dict[str, Any] = {"schema": message.SCHEMA, "version": SCHEMA_VERSION}
+    for f in dataclasses.fields(message):
+        payload[f.name] = _pack_value(getattr(message, f.name))
+    return msgpack.packb(payload, use_bin_type=True)
+
+
+def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int) -> NDArray[Any]:
+    if not isinstance(raw, dict) or set(raw) != {"dtype", "shape", "data"}:
+        raise MessageError(f"{schema}.{name}: expected an array map with dtype, shape and data")
+    try:
+        got = np.dtype(raw["dtype"])
+    except TypeError:
+        raise MessageError(f"{schema}.{name}: unknown dtype {raw['dtype']!r}") from None
+    if got.newbyteorder("=") != dtype.newbyteorder("="):
+        raise MessageError(f"{schema}.{name}: dtype {got} where {dtype} is expected")
+    shape = raw["shape"]
+    if not isinstance(shape, list) or len(shape) != ndim or not all(isinstance(s, int) and s >= 0 for s in shape):
+        raise MessageError(f"{schema}.{name}: shape {shape!r} is not a {ndim}-d shape")
+    data = raw["data"]
+    if not isinstance(data, bytes) or len(data) != got.itemsize * int(np.prod(shape)):
+        raise MessageError(f"{schema}.{name}: {len(data) if isinstance(data, bytes) else 'no'} data bytes for shape {shape} of {got}")
+    return np.frombuffer(data, dtype=got).reshape(shape).astype(dtype, copy=False)
+
+
+def _check_scalar(schema: str, name: str, value: Any, kind: Any) -> Any:
+    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if kind is bool and isinstance(value, bool):
+        return value
+    if kind is str and isinstance(value, str):
+        return value
+    if kind == dict[str, int] and isinstance(value, dict) and all(
+        isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) for k, v in value.items()
+    ):
+        return value
+    raise MessageError(f"{schema}.{name}: expected {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
+
+
+_SCALAR_TYPES = {"float": float, "int": int, "bool": bool, "str": str, "dict[str, int]": dict[str, int]}
+
+
+def decode(payload: bytes) -> Message:
+    """Parse and validate one payload; :class:`MessageError` says what is wrong."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False)
+    except Exception as err:  # msgpack raises several unrelated types
+        raise MessageError(f"not a msgpack payload: {err}") from None
+    if not isinstance(raw, dict):
+        raise MessageError("payload is not a msgpack map")
+    schema = raw.get("schema")
+    cls = MESSAGE_TYPES.get(schema) if isinstance(schema, str) else None
+    if cls is None:
+        raise MessageError(f"unknown schema {schema!r}")
+    if raw.get("version") != SCHEMA_VERSION:
+        raise MessageError(f"{schema}: version {raw.get('version')!r}, this build reads version {SCHEMA_VERSION}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    extra = set(raw) - names - {"schema", "version"}
+    if extra:
+        raise MessageError(f"{schema}: unknown field(s) {sorted(extra)}")
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in raw:
+            raise MessageError(f"{schema}: missing field '{f.name}'")
+        if "dtype" in f.metadata:
+            values[f.name] = _unpack_array(schema, f.name, raw[f.name], f.metadata["dtype"], f.metadata["ndim"])
+        else:
+            values[f.name] = _check_scalar(schema, f.name, raw[f.name], _SCALAR_TYPES[str(f.type)])
+    message = cls(**values)
+    message.check()
+    return message

@@ -1,0 +1,127 @@
+"""The transport over real zenoh sessions on loopback (one hub, peers that connect)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from fdrio import messages as m
+from fdrio.bus import Bus, BusError, BusSettings, Latest, free_port, loopback
+
+
+@pytest.fixture()
+def port() -> int:
+    return free_port()
+
+
+@pytest.fixture()
+def hub(port: int) -> Iterator[Bus]:
+    bus = Bus(loopback(port, hub=True), "t", "hub")
+    yield bus
+    bus.close(linger=0)
+
+
+def _peer(port: int, service: str, mode: str = "lossless") -> Bus:
+    return Bus(loopback(port, hub=False), "t", service, mode)
+
+
+def _drain(box, n: int, timeout: float = 10.0) -> list[tuple[str, bytes]]:
+    got, deadline = [], time.monotonic() + timeout
+    while len(got) < n and time.monotonic() < deadline:
+        item = box.get(0.1)
+        if item is not None:
+            got.append(item)
+    return got
+
+
+def test_lossless_delivers_everything_in_order_after_the_handshake(hub: Bus, port: int) -> None:
+    sender, receiver = _peer(port, "sender"), _peer(port, "receiver")
+    try:
+        box = receiver.inbox(receiver.keys.imu, receiver.keys.eos)
+        receiver.announce()
+        sender.wait_for(["receiver"], timeout=10)
+        imu = sender.publisher(sender.keys.imu)
+        eos = sender.publisher(sender.keys.eos, control=True)
+        n = 3000
+        for i in range(n):
+            imu.put(m.Imu(i, float(i), 0.0, 0.0, 0.0, 0))
+        eos.put(m.Eos(0, 0.0, "sender", {"imu": n}))
+        got = _drain(box, n + 1)
+        decoded = [m.decode(payload) for _, payload in got]
+        assert [d.seq for d in decoded[:-1]] == list(range(n))
+        assert isinstance(decoded[-1], m.Eos) and decoded[-1].counts == {"imu": n}
+        assert imu.sent == n
+    finally:
+        sender.close(linger=0)
+        receiver.close(linger=0)
+
+
+def test_wait_for_times_out_naming_the_missing_service(hub: Bus) -> None:
+    with pytest.raises(BusError, match="nobody"):
+        hub.wait_for(["nobody"], timeout=0.3)
+
+
+def test_liveliness_follows_the_service(hub: Bus, port: int) -> None:
+    peer = _peer(port, "worker")
+    peer.announce()
+    alive = hub.alive()
+    assert alive.wait_for(["worker"], timeout=10) == set()
+    peer.close(linger=0)
+    deadline = time.monotonic() + 10
+    while "worker" in alive.names() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "worker" not in alive.names()
+
+
+def test_status_messages_carry_the_counters(hub: Bus, port: int) -> None:
+    box = hub.inbox(hub.keys.status_all)
+    peer = _peer(port, "counter")
+    try:
+        hub.alive().wait_for(["counter"], timeout=0)  # subscribe to liveliness before it appears
+        peer.announce()
+        hub.wait_for(["counter"], timeout=10)
+        peer.stats.add("in", 5)
+        peer.stats.add("dropped")
+        peer.stats.latency(0.5)
+        peer.stats.latency(1.5)
+        peer.start_status(period=0.1)
+        got = _drain(box, 1)
+        status = m.decode(got[0][1])
+        assert isinstance(status, m.Status) and status.service == "counter"
+        assert status.counts == {"in": 5, "dropped": 1} and status.latency == pytest.approx(1.0)
+    finally:
+        peer.close(linger=0)
+
+
+def test_latest_keeps_the_newest_and_counts_what_it_overwrote() -> None:
+    slot = Latest()
+    for i in range(5):
+        slot.push("k", bytes([i]))
+    assert slot.get(0.0) == ("k", bytes([4]))
+    assert slot.dropped == 4
+    assert slot.get(0.01) is None
+
+
+def test_a_missing_zenoh_config_file_is_named(tmp_path) -> None:
+    with pytest.raises(BusError, match="no-such.json5"):
+        Bus(BusSettings(zenoh_config=tmp_path / "no-such.json5"), "t", "x")
+
+
+def test_a_zenoh_json5_file_overrides_the_defaults(tmp_path, port: int) -> None:
+    path = tmp_path / "peer.json5"
+    path.write_text(
+        '{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:%d"] }, scouting: { multicast: { enabled: false } } }' % port
+    )
+    listener = Bus(BusSettings(zenoh_config=path), "t", "listener")
+    talker = _peer(port, "talker")
+    try:
+        box = listener.inbox(listener.keys.pose)
+        listener.announce()
+        talker.wait_for(["listener"], timeout=10)
+        talker.publisher(talker.keys.pose).put(m.Pose(0, 1.0, 2.0, 3.0, 0.1, "imu"))
+        assert m.decode(_drain(box, 1)[0][1]) == m.Pose(0, 1.0, 2.0, 3.0, 0.1, "imu")
+    finally:
+        talker.close(linger=0)
+        listener.close(linger=0)

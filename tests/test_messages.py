@@ -1,0 +1,114 @@
+"""The message codec: every message round-trips exactly; anything else is rejected
+with MessageError (which the services count), never another exception."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import msgpack
+import numpy as np
+import pytest
+
+from fdrio import messages as m
+
+
+def _scan(n_az: int = 8, n_bins: int = 16) -> m.Scan:
+    rng = np.random.default_rng(1)
+    return m.Scan(
+        seq=3, t=1.6e9 + 0.125, time=1.6e9 + 0.25, imu_before=41,
+        power=rng.integers(0, 256, (n_az, n_bins), dtype=np.uint8),
+        azimuths=np.linspace(0, 2 * np.pi, n_az, endpoint=False),
+        azimuth_times=1.6e9 + np.arange(n_az) * 1e-3,
+        range_resolution=0.0596, range_offset=-0.31, source="radar/1.png",
+    )
+
+
+EXAMPLES = [
+    m.Init(0, 1.6e9, 1.0, -2.0, 0.3, "seq-a", "boreas", 0.2384, 10, 500),
+    _scan(),
+    m.Scan(4, 1.0, 1.1, 0, np.zeros((0, 0), np.uint8), np.zeros(0), np.zeros(0), error="radar/2.png: bad PNG"),
+    m.Imu(7, 1.6e9 + 0.01, 0.01, -0.2, 0.05, 2),
+    m.OdomRadar(2, 1.5, "none", 30),
+    m.OdomRadar(3, 1.75, "measurement", 40, 1.5, 5.0, 0.1, 0.02, 0.8, True, 1.25, 0.025, 0.005, 0.8, 0.01),
+    m.State(5, 2.0, np.arange(5, dtype=np.float64), "imu"),
+    m.Pose(5, 2.0, 10.0, -3.0, 0.5, "radar"),
+    m.Eos(0, 123.0, "fusion", {"state": 10, "pose": 10}),
+    m.Status(9, 123.0, "radar_odometry", {"in": 4, "dropped": 1}, 0.05, "running"),
+]
+
+
+@pytest.mark.parametrize("message", EXAMPLES, ids=lambda msg: type(msg).__name__)
+def test_round_trip_is_exact(message: m.Message) -> None:
+    back = m.decode(m.encode(message))
+    assert type(back) is type(message)
+    for f in dataclasses.fields(message):
+        a, b = getattr(message, f.name), getattr(back, f.name)
+        if isinstance(a, np.ndarray):
+            assert b.dtype == a.dtype and b.shape == a.shape and np.array_equal(a, b)
+        else:
+            assert a == b, f.name
+
+
+def test_every_message_type_has_an_example() -> None:
+    assert {type(e) for e in EXAMPLES} == set(m.MESSAGE_TYPES.values())
+
+
+def test_big_endian_arrays_are_accepted_and_converted() -> None:
+    scan = _scan()
+    swapped = dataclasses.replace(scan, azimuths=scan.azimuths.astype(">f8"))
+    assert np.array_equal(m.decode(m.encode(swapped)).azimuths, scan.azimuths)
+
+
+def _tampered(message: m.Message, **changes) -> bytes:
+    raw = msgpack.unpackb(m.encode(message), raw=False)
+    raw.update(changes)
+    return msgpack.packb(raw, use_bin_type=True)
+
+
+def _array_map(array: np.ndarray) -> dict:
+    return {"dtype": array.dtype.str, "shape": list(array.shape), "data": array.tobytes()}
+
+
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"\xc1garbage", "msgpack"),
+        (msgpack.packb([1, 2, 3]), "not a msgpack map"),
+        (_tampered(EXAMPLES[3], schema="fdrio.Lidar"), "unknown schema"),
+        (_tampered(EXAMPLES[3], version=m.SCHEMA_VERSION + 1), "version"),
+        (_tampered(EXAMPLES[3], wz="fast"), "Imu.wz"),
+        (_tampered(EXAMPLES[3], radar_before=1.5), "radar_before"),
+        (_tampered(EXAMPLES[3], colour=1), "unknown field"),
+        (msgpack.packb({"schema": "fdrio.Imu", "version": m.SCHEMA_VERSION, "seq": 1, "t": 0.0}), "missing field"),
+        (_tampered(EXAMPLES[6], state=_array_map(np.zeros(4))), r"shape \(5,\)"),
+        (_tampered(EXAMPLES[6], state=_array_map(np.zeros(5, np.float32))), "dtype"),
+        (_tampered(EXAMPLES[6], state=_array_map(np.zeros((5, 1)))), "1-d shape"),
+        (_tampered(EXAMPLES[1], power=_array_map(np.zeros((7, 16), np.uint8))), "azimuth rows"),
+        (_tampered(EXAMPLES[1], power={"dtype": "|u1", "shape": [8, 16], "data": b"short"}), "data bytes"),
+        (_tampered(EXAMPLES[1], power={"dtype": "no-such", "shape": [8, 16], "data": b""}), "dtype"),
+        (_tampered(EXAMPLES[4], kind="maybe"), "kind"),
+        (_tampered(EXAMPLES[8], counts={"a": "b"}), "counts"),
+    ],
+)
+def test_bad_payloads_raise_message_error_naming_the_problem(payload: bytes, reason: str) -> None:
+    with pytest.raises(m.MessageError, match=reason):
+        m.decode(payload)
+
+
+def test_encode_refuses_an_inconsistent_message() -> None:
+    with pytest.raises(m.MessageError, match="empty scan"):
+        m.encode(m.Scan(0, 0.0, 0.0, 0, np.zeros((0, 3), np.uint8), np.zeros(0), np.zeros(0)))
+
+
+def test_keys_live_under_the_vehicle_namespace() -> None:
+    keys = m.Keys("car7")
+    assert keys.scan == "fdrio/car7/radar/scan" and keys.odom_radar == "fdrio/car7/odom/radar"
+    assert keys.status("fusion") == "fdrio/car7/status/fusion"
+    assert keys.alive("fusion").startswith("fdrio/car7/alive/")
+    with pytest.raises(ValueError, match="vehicle"):
+        m.Keys("a/b")
+
+
+def test_final_eos_is_the_fusion_marker() -> None:
+    assert m.is_final_eos(m.Eos(0, 0.0, m.FINAL_EOS_SOURCE, {}))
+    assert not m.is_final_eos(m.Eos(0, 0.0, "replay", {}))
