@@ -38,3 +38,37 @@ MULRAN = RadarGeometry(400, 3360, 0.0595238, 0.0, 0.25, 0.2384)
 MULRAN_IMU_HZ = 100.0
 
 OXFORD = RadarGeometry(400, 3768, 0.0432, 0.0, 0.25, 0.2384)
+
+#: the radar frame (x forward, y right, z down) seen from the body frame
+#: (x forward, y left, z up): a half turn about x
+R_BODY_RADAR = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
+
+#: Boreas' raw IMU frame from the Applanix frame (x right, y forward, z up):
+#: a quarter turn about z, then a half turn about y (utiasASRL/vtr3's Boreas
+#: loader, ``T_imu_applanix``); ``imu_raw.csv`` is in this frame
+BOREAS_R_IMU_APPLANIX = ((0.0, -1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
+
+#: the calibration the Boreas writer stores (4x4, row-major): nominal mounting
+#: with the rotations as exact signed permutations, so the IMU written through
+#: them reads back bit for bit. Lidar frame = body frame (FLU); the lidar sits
+#: 0.32 m above the Applanix origin and 0.18 m above the radar.
+BOREAS_NOMINAL_T_APPLANIX_LIDAR = (
+    (0.0, -1.0, 0.0, 0.0),
+    (1.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 1.0, 0.32),
+    (0.0, 0.0, 0.0, 1.0),
+)
+BOREAS_NOMINAL_T_RADAR_LIDAR = (
+    (1.0, 0.0, 0.0, 0.0),
+    (0.0, -1.0, 0.0, 0.0),
+    (0.0, 0.0, -1.0, -0.18),
+    (0.0, 0.0, 0.0, 1.0),
+)
+
+#: MulRan: stamp marks the END of the sweep; azimuths evenly spaced over the turn
+MULRAN_AZIMUTH_PERIOD_NS = 625_000  # 0.25 s / 400 azimuths
+#: MulRan extrinsics from the base frame (x forward, y left, z up): (x, y, z) m, yaw deg
+MULRAN_BASE_RADAR = (1.50, -0.04, 1.97, 0.9)
+MULRAN_BASE_IMU = (-0.07, 0.0, 1.70, 0.0)
+#: standard gravity (m/s^2) removed from MulRan's raw Xsens accelerometer
+GRAVITY = 9.80665
