@@ -1,0 +1,185 @@
+"""The logger service: every bus message of a vehicle into one MCAP run log.
+
+It subscribes to ``fdrio/<vehicle>/**`` and writes each payload as it
+travelled (msgpack, on a channel named by its key), every pose also to the
+Foxglove trajectory and ``/tf`` channels, and every N-th radar scan as a
+cartesian preview image. The file is finished on the final end-of-stream
+marker (then the process exits 0, which tells the launcher it is done) and on
+SIGINT/SIGTERM. After the final marker it keeps recording for ``--drain-s``
+(the services publish their final status just after their end of stream).
+
+Run: ``python -m fdrio.services.logger --out logs/run.mcap [--vehicle demo]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fdrio.bus import Bus, BusSettings, stop_on_signals
+from fdrio.config import load_config
+from fdrio.datasets import constants
+from fdrio.datasets.base import RadarScan
+from fdrio.mcaplog import RunLogWriter
+from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, Status, decode, is_final_eos
+from fdrio.radar.polar import PolarToCartesian
+
+#: messages whose ``t`` is the wall clock, not sensor time
+_WALL_CLOCK = (Status, Eos)
+
+
+class LogRecorder:
+    """Routes bus payloads into a run log (no transport here: the tests feed it directly).
+
+    Why a sensor clock: MCAP viewers play a file by log time, so every message
+    is logged at sensor time and the file spans the drive. Service messages
+    (status, end of stream) carry the wall clock; they are logged at the
+    latest sensor time seen, and those that come before any sensor message are
+    held until the first one (or the end) so the timeline never starts in 1970
+    or years after the drive.
+    """
+
+    def __init__(self, log: RunLogWriter, *, preview_every: int = 10, preview_size: int = 320, image_size: int = 640) -> None:
+        if preview_every < 0 or preview_size < 16:
+            raise ValueError(f"preview_every must be >= 0 and preview_size >= 16, got {preview_every}, {preview_size}")
+        self.log = log
+        self.preview_every = preview_every
+        self.preview_size = preview_size
+        self._image_size = image_size
+        self._polar: PolarToCartesian | None = None
+        self._resolution = constants.BOREAS_OLD.cart_resolution
+        self._clock_ns: int | None = None
+        self._held: list[tuple[str, bytes, str]] = []
+        self.received = 0
+        self.poses = 0
+        self.scans = 0
+        self.rejected = 0
+        self.previews = 0
+
+    def record(self, key: str, payload: bytes) -> bool:
+        """Log one payload; True once the run's final end-of-stream marker arrived."""
+        self.received += 1
+        try:
+            message: Message | None = decode(payload)
+        except MessageError:
+            message = None  # logged raw anyway: a foreign message is evidence
+            self.rejected += 1
+        schema = message.SCHEMA if message is not None else ""
+        if message is None or isinstance(message, _WALL_CLOCK):
+            self._log_on_sensor_clock(key, payload, schema)
+        else:
+            self._advance_clock(int(round(message.t * 1e9)))
+            self.log.raw(key, payload, self._clock_ns, schema)
+            self._route(message)
+        return message is not None and is_final_eos(message)
+
+    def close(self) -> None:
+        """Write what is still held (a run that never produced sensor data), then finish the file."""
+        self._release(0)
+        self.log.close()
+
+    def _log_on_sensor_clock(self, key: str, payload: bytes, schema: str) -> None:
+        if self._clock_ns is None:
+            self._held.append((key, payload, schema))
+        else:
+            self.log.raw(key, payload, self._clock_ns, schema)
+
+    def _advance_clock(self, time_ns: int) -> None:
+        if self._clock_ns is None:
+            self._release(time_ns)
+        self._clock_ns = time_ns if self._clock_ns is None else max(self._clock_ns, time_ns)
+
+    def _release(self, time_ns: int) -> None:
+        for key, payload, schema in self._held:
+            self.log.raw(key, payload, time_ns, schema)
+        self._held.clear()
+
+    def _route(self, message: Message) -> None:
+        if isinstance(message, Pose):
+            self.log.pose(message.t, message.x, message.y, message.yaw)
+            self.poses += 1
+        elif isinstance(message, Init):
+            # The preview covers the same area as the odometry's image.
+            self._resolution = message.resolution * self._image_size / self.preview_size
+            self._polar = None
+        elif isinstance(message, Scan) and not message.error:
+            if self.preview_every and self.scans % self.preview_every == 0:
+                self.log.radar_preview(message.t, self._preview(message))
+                self.previews += 1
+            self.scans += 1
+
+    def _preview(self, message: Scan) -> NDArray[np.uint8]:
+        if self._polar is None:
+            self._polar = PolarToCartesian(self.preview_size, self._resolution)
+        scan = RadarScan(
+            message.t, message.azimuth_times, message.azimuths, message.power,
+            message.range_resolution, message.range_offset, message.source,
+        )
+        return np.clip(self._polar(scan) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def _bus_settings(args: argparse.Namespace) -> BusSettings:
+    defaults = BusSettings()
+    return BusSettings(
+        listen=tuple(args.listen) or defaults.listen,
+        connect=tuple(args.connect) or defaults.connect,
+        zenoh_config=args.zenoh_config,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Subscribe, record until the final end of stream or a signal, finish the file."""
+    config = load_config(args.config)
+    stop = stop_on_signals()
+    log = RunLogWriter(args.out)
+    recorder = LogRecorder(log, preview_every=args.preview_every, preview_size=args.preview_size, image_size=config.radar.image_size)
+    end: float | None = None
+    try:
+        bus = Bus(_bus_settings(args), args.vehicle or config.stream.vehicle, "logger", config.stream.mode)
+        try:
+            inbox = bus.inbox(bus.keys.all)
+            bus.announce()
+            bus.start_status()
+            bus.stats.state = "running"
+            while not stop.is_set() and (end is None or time.monotonic() < end):
+                item = inbox.get(timeout=0.1)
+                if item is None:
+                    continue
+                if recorder.record(*item) and end is None:
+                    end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
+                for name in ("received", "rejected", "poses", "previews"):
+                    bus.stats.set(name, getattr(recorder, name))
+        finally:
+            bus.stats.state = "stopped" if end is None else "done"
+            bus.close()
+    finally:
+        recorder.close()
+    print(f"logger: wrote {log.path} ({'stopped' if end is None else 'end of stream'})", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fdrio-logger", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="MCAP file to write")
+    parser.add_argument("--config", type=Path, default=None, help="fdrio TOML configuration")
+    parser.add_argument("--vehicle", default=None, help="namespace (default: stream.vehicle of the config)")
+    parser.add_argument("--listen", action="append", default=[], help="zenoh endpoint to listen on (repeatable)")
+    parser.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
+    parser.add_argument("--zenoh-config", type=Path, default=None, help="zenoh json5 file (replaces --listen/--connect)")
+    parser.add_argument("--preview-every", type=int, default=10, help="radar preview image every N-th scan (0: none)")
+    parser.add_argument("--drain-s", type=float, default=0.5, help="keep recording this long after the final end of stream")
+    parser.add_argument("--preview-size", type=int, default=320, help="preview image side, pixels")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""The logger service: what it records (fed directly), and the real process over Zenoh on loopback."""
+
+from __future__ import annotations
+
+import base64
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from fdrio import messages as m
+from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, TF_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
+from fdrio.services.logger import LogRecorder
+
+T0 = 1_630_000_000.0
+KEYS = m.Keys("t1")
+
+
+def _scan(seq: int, targets: tuple[tuple[float, float], ...] = ()) -> m.Scan:
+    """A 400-azimuth sweep, 0.5 m bins, with bright returns at (azimuth cw from forward, range m)."""
+    azimuths = np.arange(400) * (2 * np.pi / 400)
+    power = np.zeros((400, 300), np.uint8)
+    for azimuth, range_m in targets:
+        rows = np.abs(np.angle(np.exp(1j * (azimuths - azimuth)))) < 0.03
+        power[rows, int(range_m / 0.5) - 4 : int(range_m / 0.5) + 4] = 255
+    t = T0 + 0.25 * seq
+    return m.Scan(seq, t, t, 0, power, azimuths, t - 0.125 + np.arange(400) * 6.25e-4, 0.5, 0.0, f"radar/{seq}.png")
+
+
+def _poses(n: int) -> list[m.Pose]:
+    return [m.Pose(i, T0 + 0.01 * i, 0.5 * i, -0.1 * i, 0.02 * i - 1.0, "imu") for i in range(n)]
+
+
+def _init() -> m.Init:
+    # 0.5 m/px over 640 px: the 320 px preview gets 1 m/px, covering +-160 m
+    return m.Init(0, T0, 0.0, 0.0, 0.0, "seq", "boreas", 0.5, 12, 100)
+
+
+def _topics(path: Path) -> dict[str, int]:
+    return {topic: c["count"] for topic, c in summarize(path)["channels"].items()}
+
+
+def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    recorder = LogRecorder(RunLogWriter(path), preview_every=5)
+    status = m.Status(0, time.time(), "replay", {"out": 0}, 0.0, "starting")  # wall clock, before any sensor time
+    done = [recorder.record(KEYS.status("replay"), m.encode(status)), recorder.record(KEYS.init, m.encode(_init()))]
+    done += [recorder.record(KEYS.scan, m.encode(_scan(i))) for i in range(12)]
+    done += [recorder.record(KEYS.pose, m.encode(p)) for p in _poses(20)]
+    done += [recorder.record(KEYS.imu, b"\x93not a message")]
+    done += [recorder.record(KEYS.eos, m.encode(m.Eos(0, time.time(), "radar_odometry", {"odom": 12})))]
+    assert not any(done)
+    assert recorder.record(KEYS.eos, m.encode(m.Eos(1, time.time(), "fusion", {"pose": 20})))
+    recorder.close()
+
+    assert recorder.rejected == 1 and recorder.previews == 3  # scans 0, 5, 10
+    assert _topics(path) == {
+        KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 20, KEYS.imu: 1, KEYS.eos: 2,
+        POSE_TOPIC: 20, TF_TOPIC: 20, PREVIEW_TOPIC: 3,
+    }
+    raw = {msg.topic: msg for msg in RunLogReader(path).messages([KEYS.scan, KEYS.imu, KEYS.status("replay")])}
+    assert raw[KEYS.scan].schema_name == "fdrio.RadarScan" and raw[KEYS.scan].message_encoding == "msgpack"
+    assert m.decode(raw[KEYS.scan].data).source == "radar/11.png"  # the payload exactly as it travelled
+    assert raw[KEYS.imu].data == b"\x93not a message" and raw[KEYS.imu].schema_name == ""
+    # the log's timeline is the drive's: wall-clock messages sit at sensor time
+    info = summarize(path)
+    assert info["start_s"] == pytest.approx(T0) and info["end_s"] == pytest.approx(_scan(11).t)
+    assert raw[KEYS.status("replay")].log_time_ns == int(T0 * 1e9)
+    poses = read_poses(path)
+    np.testing.assert_array_equal(poses.x, [p.x for p in _poses(20)])
+    np.testing.assert_array_equal(poses.t, [p.t for p in _poses(20)])
+
+
+def _preview_image(path: Path) -> np.ndarray:
+    with open(path, "rb") as f:
+        (_, _, message), = make_reader(f, validate_crcs=True).iter_messages(topics=[PREVIEW_TOPIC])
+    png = base64.b64decode(json.loads(message.data)["data"])
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+@pytest.mark.parametrize(
+    ("azimuth", "row_col"),
+    [(0.0, (110, 160)), (np.pi / 2, (160, 210))],  # 50 m ahead -> up; 50 m to the right -> right
+    ids=["ahead", "right"],
+)
+def test_radar_preview_is_cartesian_with_forward_up(tmp_path: Path, azimuth: float, row_col: tuple[int, int]) -> None:
+    path = tmp_path / "run.mcap"
+    recorder = LogRecorder(RunLogWriter(path), preview_every=10, preview_size=320)
+    recorder.record(KEYS.init, m.encode(_init()))
+    recorder.record(KEYS.scan, m.encode(_scan(0, ((azimuth, 50.0),))))
+    recorder.close()
+    image = _preview_image(path)
+    assert image.shape == (320, 320) and image.dtype == np.uint8
+    bright = np.argwhere(image > 128)
+    assert len(bright) >= 6  # the target is about 3 m x 4 m: a few 1 m pixels
+    np.testing.assert_allclose(bright.mean(axis=0), row_col, atol=3)
+
+
+def test_held_wall_clock_messages_are_written_even_without_sensor_data(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    recorder = LogRecorder(RunLogWriter(path))
+    recorder.record(KEYS.status("replay"), m.encode(m.Status(0, time.time(), "replay", {}, 0.0, "starting")))
+    recorder.close()
+    assert _topics(path) == {KEYS.status("replay"): 1}
+
+
+# --- the real service over Zenoh on loopback ---------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture()
+def hub():
+    """This test's zenoh peer, listening on a free loopback port; the logger connects to it."""
+    bus_module = pytest.importorskip("fdrio.bus")
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    bus = bus_module.Bus(bus_module.BusSettings(listen=(endpoint,), connect=()), "t1", "replay")
+    yield bus, endpoint
+    bus.close(linger=0.0)
+
+
+def _start_logger(path: Path, endpoint: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "fdrio.services.logger", "--out", str(path), "--vehicle", "t1",
+         "--connect", endpoint, "--preview-every", "2"],
+        stderr=subprocess.PIPE, text=True,
+    )
+
+
+def _publish_run(bus, n_poses: int) -> None:
+    init, scans, poses = bus.publisher(KEYS.init, control=True), bus.publisher(KEYS.scan), bus.publisher(KEYS.pose)
+    init.put(_init())
+    for i in range(3):
+        scans.put(_scan(i, ((0.0, 30.0),)))
+    for pose in _poses(n_poses):
+        poses.put(pose)
+
+
+def test_logger_over_zenoh_records_a_run_and_exits_at_end_of_stream(tmp_path: Path, hub) -> None:
+    bus, endpoint = hub
+    path = tmp_path / "run.mcap"
+    logger = _start_logger(path, endpoint)
+    try:
+        bus.wait_for(["logger"], timeout=30)
+        _publish_run(bus, 40)
+        bus.publisher(KEYS.eos, control=True).put(m.Eos(0, time.time(), "fusion", {"pose": 40}))
+        bus.publisher(KEYS.status("fusion"), control=True).put(m.Status(9, time.time(), "fusion", {"pose": 40}, 0.0, "done"))
+        assert logger.wait(30) == 0, logger.stderr.read()
+    finally:
+        logger.kill()
+    assert RunLogReader(path).complete
+    topics = _topics(path)
+    assert {k: topics[k] for k in (KEYS.init, KEYS.scan, KEYS.pose, KEYS.eos, POSE_TOPIC, TF_TOPIC, PREVIEW_TOPIC)} == {
+        KEYS.init: 1, KEYS.scan: 3, KEYS.pose: 40, KEYS.eos: 1, POSE_TOPIC: 40, TF_TOPIC: 40, PREVIEW_TOPIC: 2,
+    }
+    assert topics[KEYS.status("fusion")] == 1  # a final status just after the end of stream is kept
+    poses = read_poses(path)
+    np.testing.assert_array_equal(poses.y, [p.y for p in _poses(40)])
+
+
+def test_logger_finishes_the_file_on_sigterm(tmp_path: Path, hub) -> None:
+    bus, endpoint = hub
+    path = tmp_path / "run.mcap"
+    status = bus.inbox(KEYS.status("logger"))
+    logger = _start_logger(path, endpoint)
+    try:
+        bus.wait_for(["logger"], timeout=30)
+        _publish_run(bus, 25)
+        deadline = time.monotonic() + 30
+        logged = 0
+        while logged < 25 and time.monotonic() < deadline:
+            item = status.get(timeout=1.0)
+            if item is not None:
+                logged = m.decode(item[1]).counts.get("poses", 0)
+        assert logged == 25  # its status says every pose is logged
+        logger.send_signal(signal.SIGTERM)
+        assert logger.wait(30) == 0, logger.stderr.read()
+    finally:
+        logger.kill()
+    assert RunLogReader(path).complete
+    assert _topics(path)[POSE_TOPIC] == 25
