@@ -1,0 +1,206 @@
+"""Render one spinning-radar sweep: the world seen azimuth by azimuth, to 8-bit log power.
+
+Why it is built this way (each step is a property of the real sensor that a
+scan matcher must survive):
+
+* every azimuth is seen from the pose at its own timestamp (motion
+  distortion): each scatterer is assigned to the azimuth that looks at it
+  *when the sensor is where it is at that moment* (two fixed-point steps);
+* occlusion: a z-buffer of rays, each cast from the pose of its azimuth; a
+  scatterer behind a surface keeps only that surface's transmission (walls
+  ~5 %, fences and vegetation more), a surface never hides its own echoes;
+* the echo field is coherent: scatterers add as complex amplitudes with
+  random phases, so neighbouring echoes interfere (speckle), and each echo's
+  strength also fluctuates from scan to scan;
+* the antenna pattern (Gaussian main lobe of ``beam_width_deg`` with side
+  lobes) and the range response (a few bins) are convolutions of that field;
+* Doppler: an FMCW up-chirp measures a closing target nearer by
+  ``beta * closing speed`` (Burnett et al., RA-L 2021, where the correction
+  adds ``beta * v . u`` back along the ray);
+* range loss, attenuation, multipath ghosts, a noise floor that rises near the
+  sensor, feed leakage in the first bins, receiver saturation, and the
+  Navtech's output: ``round(20 log10(A))`` of an integer amplitude, which
+  gives real scans their comb of levels 0, 6, 10, 12, 14, ...
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import convolve1d
+
+from ..datasets.constants import RadarGeometry
+from .config import RenderConfig
+from .route import Route
+from .world import Occluders, Scatterers, World
+
+FloatArray = NDArray[np.float64]
+_HITS = 3  # surfaces remembered per occlusion ray
+
+
+def sensor_poses(route: Route, azimuth_times: FloatArray, motion_distortion: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Pose of the sensor for each azimuth (the scan-middle pose for all when
+    motion distortion is off)."""
+    if motion_distortion:
+        return route.pose(azimuth_times)
+    mid = azimuth_times[azimuth_times.size // 2 - 1]
+    x, y, yaw = route.pose(np.array([mid]))
+    n = azimuth_times.size
+    return np.repeat(x, n), np.repeat(y, n), np.repeat(yaw, n)
+
+
+def occlusion_buffer(occ: Occluders, ox: FloatArray, oy: FloatArray, world_angle: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """The nearest ``_HITS`` surfaces along each ray (origin ox, oy; direction
+    world_angle): their ranges (inf: none), transmissions and surface ids,
+    each ``(n_rays, _HITS)`` sorted by range."""
+    n = world_angle.size
+    if len(occ) == 0:
+        return np.full((n, _HITS), np.inf), np.ones((n, _HITS)), np.full((n, _HITS), -1, np.int64)
+    dx, dy = np.cos(world_angle)[:, None], np.sin(world_angle)[:, None]
+    ex, ey = (occ.x1 - occ.x0)[None, :], (occ.y1 - occ.y0)[None, :]
+    wx, wy = occ.x0[None, :] - ox[:, None], occ.y0[None, :] - oy[:, None]
+    denom = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / denom  # range along the ray
+        u = (wx * dy - wy * dx) / denom  # position along the segment
+    t = np.where((u >= 0) & (u <= 1) & (t > 0) & np.isfinite(t), t, np.inf)
+    k = min(_HITS, t.shape[1])
+    idx = np.argpartition(t, k - 1, axis=1)[:, :k] if t.shape[1] > k else np.tile(np.arange(t.shape[1]), (n, 1))
+    rng_k = np.take_along_axis(t, idx, axis=1)
+    order = np.argsort(rng_k, axis=1)
+    idx, rng_k = np.take_along_axis(idx, order, axis=1), np.take_along_axis(rng_k, order, axis=1)
+    trans, surf = occ.transmission[idx], occ.surface[idx]
+    if k < _HITS:
+        pad = _HITS - k
+        rng_k = np.hstack([rng_k, np.full((n, pad), np.inf)])
+        trans = np.hstack([trans, np.ones((n, pad))])
+        surf = np.hstack([surf, np.full((n, pad), -1, np.int64)])
+    return rng_k, trans, surf
+
+
+def _beam_kernel(cfg: RenderConfig, az_step: float) -> FloatArray:
+    """Two-way antenna amplitude pattern sampled at the azimuth spacing."""
+    extent = np.radians(cfg.side_lobe_extent_deg)
+    half = int(np.ceil(extent / az_step))
+    d = np.arange(-half, half + 1) * az_step
+    fwhm = np.radians(cfg.beam_width_deg)
+    main_db = -12.0 * (d / fwhm) ** 2
+    side_db = cfg.side_lobe_db - 6.0 * np.abs(d) / extent
+    return 10.0 ** (np.maximum(main_db, side_db) / 20.0)
+
+
+def _range_kernel(cfg: RenderConfig, resolution: float) -> FloatArray:
+    sigma = max(cfg.range_spread_m / resolution, 0.3)
+    half = int(np.ceil(3 * sigma))
+    d = np.arange(-half, half + 1)
+    return np.exp(-0.5 * (d / sigma) ** 2)
+
+
+def _assign_azimuths(scat: Scatterers, px: FloatArray, py: FloatArray, pyaw: FloatArray, az0: float, az_step: float) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+    """Fractional azimuth index, range and sensor angle of every scatterer as
+    seen from the pose of the azimuth that looks at it, and that azimuth."""
+    n_az = px.size
+    a = np.full(len(scat), n_az // 2 - 1, np.int64)
+    for _ in range(3):
+        dx, dy = scat.x - px[a], scat.y - py[a]
+        # the sensor angle runs clockwise from forward: yaw - world angle
+        phi = np.mod(pyaw[a] - np.arctan2(dy, dx), 2 * np.pi)
+        frac = np.mod((phi - az0) / az_step, n_az)
+        a = np.round(frac).astype(np.int64) % n_az
+    return frac, np.hypot(dx, dy), phi, a
+
+
+def render_scan(
+    world: World,
+    route: Route,
+    azimuth_times: FloatArray,
+    azimuths: FloatArray,
+    geometry: RadarGeometry,
+    cfg: RenderConfig,
+    rng: np.random.Generator,
+) -> NDArray[np.uint8]:
+    """The ``(n_azimuths, n_bins)`` 8-bit power of one sweep.
+
+    ``azimuths`` are the sensor's angles (rad, clockwise from forward, evenly
+    spaced); ``azimuth_times`` the time each was measured."""
+    n_az, n_bins = azimuths.size, geometry.n_bins
+    az_step = 2 * np.pi / n_az
+    max_range = n_bins * geometry.range_resolution + geometry.range_offset
+    px, py, pyaw = sensor_poses(route, azimuth_times, cfg.motion_distortion)
+    mid = n_az // 2 - 1
+    scat, occ = world.local(float(px[mid]), float(py[mid]), max_range + 10.0, float(azimuth_times[mid]))
+
+    # --- occlusion z-buffer: rays cast from the pose of their azimuth
+    n_rays = n_az * cfg.occlusion_rays
+    ray_az = np.arange(n_rays) // cfg.occlusion_rays
+    ray_phi = azimuths[0] + np.arange(n_rays) * (2 * np.pi / n_rays)
+    hit_r, hit_t, hit_s = occlusion_buffer(occ, px[ray_az], py[ray_az], pyaw[ray_az] - ray_phi)
+
+    # --- each scatterer at its own azimuth's pose
+    frac, rng_m, phi, a = _assign_azimuths(scat, px, py, pyaw, float(azimuths[0]), az_step)
+    ray = np.round(np.mod(phi - azimuths[0], 2 * np.pi) / (2 * np.pi) * n_rays).astype(np.int64) % n_rays
+    in_front = (hit_r[ray] < rng_m[:, None] - 0.2) & (hit_s[ray] != scat.surface[:, None])
+    transmission = np.prod(np.where(in_front, hit_t[ray], 1.0), axis=1)
+
+    level = scat.level_db.copy()
+    world_dir = np.arctan2(scat.y - py[a], scat.x - px[a])
+    facing = np.isfinite(scat.normal)
+    if facing.any():
+        cos_inc = np.abs(np.cos(world_dir[facing] - scat.normal[facing]))
+        level[facing] += 20.0 * cfg.incidence_exponent * np.log10(np.maximum(cos_inc, 0.05))
+    r_safe = np.maximum(rng_m, 0.5)
+    level += -cfg.range_loss_db * np.log10(r_safe / 10.0) - cfg.attenuation_db_per_m * rng_m
+    level += 10.0 * np.log10(np.maximum(transmission, 1e-12))
+    level += rng.normal(0.0, cfg.speckle_db, level.size)
+
+    # --- Doppler: the closing speed shortens the measured range
+    measured = rng_m.copy()
+    if cfg.doppler_beta:
+        t_a = azimuth_times[a]
+        svx, svy = route.world_velocity(t_a)
+        ux, uy = np.cos(world_dir), np.sin(world_dir)
+        closing = (svx - scat.vx) * ux + (svy - scat.vy) * uy
+        measured -= cfg.doppler_beta * closing
+
+    # --- multipath ghosts: an echo again further out on the same azimuth
+    ghost = (level > cfg.ghost_min_db) & (rng.random(level.size) < cfg.ghost_probability)
+    frac = np.concatenate([frac, frac[ghost]])
+    measured = np.concatenate([measured, measured[ghost] + rng.uniform(3.0, 20.0, ghost.sum())])
+    level = np.concatenate([level, level[ghost] - cfg.ghost_loss_db])
+
+    # --- coherent deposit (bilinear in azimuth and range), then beam and range response
+    field = _deposit(frac, (measured - geometry.range_offset) / geometry.range_resolution, level, n_az, n_bins, rng)
+    beam = _beam_kernel(cfg, az_step).astype(np.float32)
+    rker = _range_kernel(cfg, geometry.range_resolution).astype(np.float32)
+    re = convolve1d(convolve1d(field.real, beam, axis=0, mode="wrap"), rker, axis=1, mode="constant")
+    im = convolve1d(convolve1d(field.imag, beam, axis=0, mode="wrap"), rker, axis=1, mode="constant")
+
+    # --- receiver: leakage, noise floor, integer amplitude, 20 log10, saturation
+    r_bins = np.arange(n_bins) * geometry.range_resolution + geometry.range_offset
+    leak = (10.0 ** (cfg.leakage_db / 20.0) * np.exp(-0.5 * (np.maximum(r_bins, 0.0) / cfg.leakage_range) ** 4)).astype(np.float32)
+    sigma = (cfg.noise_far + (cfg.noise_near - cfg.noise_far) * np.exp(-np.maximum(r_bins, 0.0) / cfg.noise_near_range)).astype(np.float32)
+    n_leak = int(np.count_nonzero(leak > 1.0))
+    re[:, :n_leak] += leak[None, :n_leak] * np.exp(rng.normal(0.0, 0.35, (n_az, n_leak))).astype(np.float32)
+    re += rng.standard_normal((n_az, n_bins), dtype=np.float32) * sigma[None, :]
+    im += rng.standard_normal((n_az, n_bins), dtype=np.float32) * sigma[None, :]
+    amplitude = np.floor(np.hypot(re, im))
+    with np.errstate(divide="ignore"):
+        out = np.round(20.0 * np.log10(amplitude))
+    out = np.clip(np.nan_to_num(out, neginf=0.0), 0.0, min(cfg.saturation_db, 255.0))
+    return out.astype(np.uint8)
+
+
+def _deposit(frac_az: FloatArray, bin_pos: FloatArray, level_db: FloatArray, n_az: int, n_bins: int, rng: np.random.Generator) -> NDArray[np.complex64]:
+    """Sum complex echoes (amplitude from dB, random phase) into the polar grid."""
+    keep = (bin_pos >= 0) & (bin_pos < n_bins - 1)
+    frac_az, bin_pos, level_db = frac_az[keep], bin_pos[keep], level_db[keep]
+    amp = 10.0 ** (level_db / 20.0) * np.exp(1j * rng.uniform(0, 2 * np.pi, level_db.size))
+    a0 = np.floor(frac_az).astype(np.int64)
+    b0 = np.floor(bin_pos).astype(np.int64)
+    fa, fb = frac_az - a0, bin_pos - b0
+    index = np.concatenate([((a0 + da) % n_az) * n_bins + b0 + db for da in (0, 1) for db in (0, 1)])
+    weight = np.concatenate([amp * wa * wb for wa in (1 - fa, fa) for wb in (1 - fb, fb)])
+    size = n_az * n_bins
+    re = np.bincount(index, weights=weight.real, minlength=size)
+    im = np.bincount(index, weights=weight.imag, minlength=size)
+    return (re + 1j * im).reshape(n_az, n_bins).astype(np.complex64)
