@@ -324,20 +324,23 @@ class RunLogWriter:
         log_time_ns: int,
     ) -> bool:
         with self._lock:
-            if self._closed or self._close_requested:
-                self.late_messages += 1
-                return False
+            # Busy before the closed check: a signal handler's close() that
+            # lands in between then either finished the file (seen below) or
+            # is deferred to the end of this write.
             self._busy = True
             try:
+                if self._closed or self._close_requested:
+                    self.late_messages += 1
+                    return False
                 before = self._file.tell()
                 channel = self._channel(topic, schema_name, schema_encoding, schema_data, message_encoding)
                 self._note_chunks(before)  # registering can close a full chunk
                 self._add(channel, data, int(log_time_ns))
+                return True
             finally:
                 self._busy = False
-                if self._close_requested:
+                if self._close_requested and not self._closed:
                     self._finish()
-            return True
 
     def _channel(self, topic: str, schema_name: str, schema_encoding: str, schema_data: bytes, encoding: str) -> int:
         """Channel id of a topic; one channel per topic (a topic has one message type)."""

@@ -151,6 +151,25 @@ def test_close_is_idempotent_and_later_writes_are_refused_and_counted(tmp_path: 
     assert info["complete"] and info["messages"] == 1
 
 
+def test_a_close_that_interrupts_a_write_waits_for_the_end_of_that_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """What a signal handler calling close() on the writing thread does."""
+    path = tmp_path / "run.mcap"
+    log = RunLogWriter(path)
+    add_message = log._writer.add_message
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        log.close()  # the "handler": the write is half done, so this must only take note
+        assert not log.closed
+        add_message(*args, **kwargs)
+
+    monkeypatch.setattr(log._writer, "add_message", interrupted)
+    assert log.raw(IMU_TOPIC, b"payload", 5, "fdrio.Imu")
+    assert log.closed
+    with open(path, "rb") as f:
+        (_, _, message), = make_reader(f, validate_crcs=True).iter_messages()
+    assert message.data == b"payload" and RunLogReader(path).complete
+
+
 # --- crash safety: real processes, real signals ----------------------------------
 
 _CHILD = textwrap.dedent(
