@@ -57,15 +57,15 @@ def test_too_short_or_unpaired_inputs_fail_cleanly(tmp_path, capsys):
     assert "trajectory file not found" in capsys.readouterr().err
 
 
-def test_mcap_run_log_is_read_through_mcaplog(tmp_path, monkeypatch, capsys):
-    from fdrio import mcaplog
+def test_mcap_run_log_is_read_through_mcaplog(tmp_path, capsys):
+    from fdrio.mcaplog import RunLogWriter
 
     est = straight(1000.0, scale=1.01)
-    seen = []
-    monkeypatch.setattr(mcaplog, "read_poses", lambda path: seen.append(path) or est)
+    with RunLogWriter(tmp_path / "run.mcap") as log:
+        for t, x, y, yaw in zip(est.t, est.x, est.y, est.yaw):
+            log.pose(float(t), float(x), float(y), float(yaw))
     gt = formats.write_tum(tmp_path / "gt.txt", straight(1000.0))
     assert main(["evaluate", "--gt", str(gt), "--est", str(tmp_path / "run.mcap")]) == 0
-    assert seen and seen[0].name == "run.mcap"
     row = capsys.readouterr().out.splitlines()[2].split()
     assert float(row[3]) == pytest.approx(1.0, abs=0.02)
 
