@@ -22,6 +22,7 @@ blocking, so a run's start and end are never dropped in either mode.
 
 from __future__ import annotations
 
+import argparse
 import json
 import queue
 import signal
@@ -57,6 +58,31 @@ class BusSettings:
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = (f"tcp/127.0.0.1:{DEFAULT_PORT}",)
     zenoh_config: Path | None = None
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """The transport options every service command takes."""
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT", help="zenoh endpoint to listen on (repeatable)")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help=f"zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:{DEFAULT_PORT})")
+    parser.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE", help="zenoh json5 file (replaces --listen/--connect)")
+
+
+def settings_from_args(args: argparse.Namespace) -> BusSettings:
+    """BusSettings from :func:`add_bus_arguments`' options (defaults where none given)."""
+    defaults = BusSettings()
+    return BusSettings(
+        listen=tuple(args.listen) or defaults.listen,
+        connect=tuple(args.connect) or defaults.connect,
+        zenoh_config=args.zenoh_config,
+    )
+
+
+def settings_to_args(settings: BusSettings) -> list[str]:
+    """The command-line options that give a child process these settings."""
+    if settings.zenoh_config is not None:
+        return ["--zenoh-config", str(settings.zenoh_config)]
+    args = [a for ep in settings.listen for a in ("--listen", ep)]
+    return args + [a for ep in settings.connect for a in ("--connect", ep)]
 
 
 def free_port() -> int:

@@ -40,8 +40,32 @@ class RadarConfig:
     angular_upsample: int = 4
     #: high-pass filter both images before the rotation step (paper: on)
     high_pass: bool = True
-    #: apodisation window before the FFTs: "none" (paper) or "hann"
+    #: apodisation window before the FFTs: "none" (paper), "hann", or "disc"
+    #: (a cosine-tapered disc: rotation invariant, so the square image border
+    #: and the window do not correlate at zero rotation)
     window: str = "none"
+    #: blank the cartesian image closer than this to the sensor, metres
+    #: (near-range returns are fixed to the sensor; 0 = off, paper). Needs a
+    #: window other than "none" to be tapered; with "none" it is a hard mask
+    near_range_mask: float = 0.0
+    #: fraction of the angular frequencies kept in the rotation phase
+    #: correlation (1 = all, paper); the upsampled angle axis carries only
+    #: interpolation images above 1 / angular_upsample, which lock the peak to
+    #: whole base samples, and its highest ones hold the polar grid's pattern
+    rotation_angular_cutoff: float = 1.0
+    #: refine the Fourier-Mellin angle: "none" (paper) or "translation_peak"
+    #: (search the angle that maximises the translation correlation peak
+    #: around the coarse one: the trap fix that uses the whole image)
+    rotation_refinement: str = "none"
+    #: half-width and step (degrees) of the "translation_peak" angle search
+    rotation_search_span: float = 1.0
+    rotation_search_step: float = 0.25
+    #: Gaussian weighting (sigma, cycles/px) of the translation cross-power
+    #: spectrum: 0 = off (paper: pure phase correlation, every frequency equal,
+    #: the noise-only high frequencies included)
+    correlation_lowpass: float = 0.0
+    #: threads per FFT (1: parallelism comes from worker processes)
+    fft_threads: int = 1
     #: sub-pixel peak refinement: "none" (paper, integer argmax) or "parabolic"
     peak_refinement: str = "none"
     #: reject a registration whose peak quality is below this (0 = never, paper)
@@ -99,6 +123,12 @@ class StreamConfig:
     rate: float = 0.0
     #: parallel scan-processing worker processes in radar_odometry
     workers: int = 2
+    #: live mode: longest wall-clock wait (s) of the fusion service for the
+    #: radar output an IMU sample should follow before it goes on without it
+    live_hold_s: float = 1.0
+    #: test hook: extra seconds radar_odometry spends per scan, to overload it
+    #: on purpose (0 = off, the only sensible value outside tests)
+    debug_delay_s: float = 0.0
 
 
 @dataclass
@@ -166,8 +196,18 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.image_size must be an even number >= 16, got {r.image_size}")
     if r.angular_upsample < 1:
         raise ConfigError(f"radar.angular_upsample must be >= 1, got {r.angular_upsample}")
-    if r.window not in ("none", "hann"):
-        raise ConfigError(f"radar.window must be 'none' or 'hann', got {r.window!r}")
+    if r.window not in ("none", "hann", "disc"):
+        raise ConfigError(f"radar.window must be 'none', 'hann' or 'disc', got {r.window!r}")
+    if r.rotation_refinement not in ("none", "translation_peak"):
+        raise ConfigError(f"radar.rotation_refinement must be 'none' or 'translation_peak', got {r.rotation_refinement!r}")
+    if not 0.0 < r.rotation_angular_cutoff <= 1.0:
+        raise ConfigError(f"radar.rotation_angular_cutoff must be in (0, 1], got {r.rotation_angular_cutoff}")
+    if r.rotation_search_step <= 0 or r.rotation_search_span < r.rotation_search_step:
+        raise ConfigError(
+            f"radar.rotation_search_step must be positive and not above rotation_search_span, got {r.rotation_search_step}, {r.rotation_search_span}"
+        )
+    if r.near_range_mask < 0 or r.correlation_lowpass < 0 or r.fft_threads < 1:
+        raise ConfigError("radar.near_range_mask and radar.correlation_lowpass must be >= 0 and radar.fft_threads >= 1")
     if r.peak_refinement not in ("none", "parabolic"):
         raise ConfigError(f"radar.peak_refinement must be 'none' or 'parabolic', got {r.peak_refinement!r}")
     if r.skip < 1:

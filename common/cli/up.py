@@ -1,0 +1,73 @@
+"""``fdrio up``: the whole streaming system on this machine, for one sequence.
+
+Starts replay, radar_odometry, fusion and logger as separate processes talking
+Zenoh on loopback, replays the sequence, writes the MCAP log into ``--out``,
+stops everything, and prints the metrics computed from that log (so what is
+printed is what a user would get from ``fdrio evaluate --est RUN.mcap``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..config import load_config
+from .service import with_stream_overrides
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("up", help="run the four streaming services on loopback for one sequence")
+    parser.add_argument("path", type=Path, nargs="?", default=None, help="sequence folder (default: the built-in demo sequence)")
+    parser.add_argument("--out", type=Path, default=Path("logs"), help="folder for the MCAP log and the service logs (default: logs)")
+    parser.add_argument("--config", type=Path, default=None, help="fdrio TOML configuration (default: the paper's)")
+    parser.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed (default: stream.rate)")
+    parser.add_argument("--mode", choices=("lossless", "live"), default=None, help="delivery mode (default: stream.mode)")
+    parser.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    parser.set_defaults(func=run)
+
+
+def _default_sequence() -> Path:
+    try:
+        from .demo import demo_sequence_path
+    except ImportError:
+        raise FileNotFoundError("no built-in demo sequence in this build: give a sequence PATH") from None
+    return Path(demo_sequence_path())
+
+
+def _print_metrics(mcap: Path, sequence: Path) -> None:
+    from ..datasets.registry import open_sequence
+    from ..evaluation.kitti import EvaluationError, evaluate_trajectory
+    from ..mcaplog import read_poses
+
+    poses = read_poses(mcap)
+    print(f"poses in the log: {len(poses)}")
+    gt = open_sequence(sequence).ground_truth()
+    if gt is None:
+        print("no ground truth: no metrics")
+        return
+    try:
+        metrics = evaluate_trajectory(gt, poses, name=sequence.name)
+    except EvaluationError as err:
+        print(f"no KITTI metrics: {err}")
+        return
+    print(
+        f"KITTI drift ({metrics.n_segments} segments, {metrics.path_length_m:.0f} m): "
+        f"{metrics.translation_error_percent:.2f} % / {metrics.rotation_error_deg_per_100m:.3f} deg/100m"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..services.launcher import launch
+
+    config = with_stream_overrides(load_config(args.config), rate=args.rate, mode=args.mode)
+    sequence = args.path if args.path is not None else _default_sequence()
+    result = launch(sequence, args.out, config, config_path=args.config, timeout=args.timeout)
+    for name, counts in sorted(result.status.items()):
+        print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    if not result.ok:
+        print(f"fdrio up: {result.failure}", file=sys.stderr)
+        return 1
+    print(f"log: {result.mcap}")
+    _print_metrics(result.mcap, sequence)
+    return 0

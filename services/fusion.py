@@ -1,0 +1,160 @@
+"""The fusion service: IMU samples and radar outputs into the Kalman filter.
+
+It drives :class:`fdrio.pipeline.Fusion`, the object ``fdrio run`` drives, in
+the offline event order, and publishes the filter state and the pose after
+every event (``state`` and ``pose`` at IMU rate, plus the poses at the scan
+times, ``source = "radar"``).
+
+Why an order buffer: the radar branch answers a scan hundreds of milliseconds
+after the IMU samples that follow it have arrived. Every IMU message carries
+how many scans precede it (``radar_before``) and every radar output how many
+IMU samples precede its scan (``imu_before``), so an item may be applied once
+the other stream has got that far; held items go out in their merged-stream
+order. In lossless mode that reproduces the offline order exactly. In live mode
+a lost item never arrives: the other stream's highest sequence number marks
+everything below it as resolved, and an item held longer than
+``stream.live_hold_s`` goes on without what it waits for (counted).
+"""
+
+from __future__ import annotations
+
+import heapq
+import threading
+import time
+from dataclasses import dataclass, field
+
+from fdrio.bus import Bus, BusSettings, stop_on_signals
+from fdrio.config import FdrioConfig
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, decode
+from fdrio.pipeline import FusedState, Fusion, ImuEvent
+from fdrio.radar.odometry import RadarMeasurement, Registration
+
+
+@dataclass(order=True)
+class _Held:
+    index: int
+    arrived: float = field(compare=False)
+    message: Imu | OdomRadar = field(compare=False)
+
+
+class EventOrder:
+    """Restores the merged event order of two streams that arrive with
+    different latencies (see the module docstring)."""
+
+    def __init__(self, hold_s: float | None) -> None:
+        self.hold_s = hold_s
+        self._held: list[_Held] = []
+        self._imu_mark = -1
+        self._radar_mark = -1
+        self.forced = 0
+
+    def add(self, message: Imu | OdomRadar) -> None:
+        if isinstance(message, Imu):
+            index = message.seq + message.radar_before
+            self._imu_mark = max(self._imu_mark, message.seq)
+        else:
+            index = message.seq + message.imu_before
+            self._radar_mark = max(self._radar_mark, message.seq)
+        heapq.heappush(self._held, _Held(index, time.monotonic(), message))
+
+    def _ready(self, message: Imu | OdomRadar) -> bool:
+        if isinstance(message, Imu):
+            return self._radar_mark >= message.radar_before - 1
+        return self._imu_mark >= message.imu_before - 1
+
+    def ready(self, flush: bool = False) -> list[Imu | OdomRadar]:
+        """Items that may be applied now, in order (``flush``: all of them)."""
+        out = []
+        now = time.monotonic()
+        while self._held:
+            head = self._held[0]
+            if not (flush or self._ready(head.message)):
+                if self.hold_s is None or now - head.arrived < self.hold_s:
+                    break
+                self.forced += 1
+            out.append(heapq.heappop(self._held).message)
+        return out
+
+    def __len__(self) -> int:
+        return len(self._held)
+
+
+def measurement_from(message: OdomRadar) -> RadarMeasurement | None:
+    """The RadarMeasurement an ``odom/radar`` message carries (None for "none")."""
+    if message.kind == "none":
+        return None
+    registration = Registration(message.dx, message.dy, message.dyaw, message.registration_quality)
+    return RadarMeasurement(
+        t=message.t, t_prev=message.t_prev, vx=message.vx, vy=message.vy, wz=message.wz,
+        quality=message.quality, registration=registration, accepted=message.accepted,
+    )
+
+
+class _Publisher:
+    """State and pose messages for each fused state."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.state = bus.publisher(bus.keys.state)
+        self.pose = bus.publisher(bus.keys.pose)
+
+    def put(self, fused: FusedState | None) -> None:
+        if fused is None:
+            return
+        self.state.put(State(self.state.sent, fused.t, fused.state, fused.source))
+        self.pose.put(Pose(self.pose.sent, fused.t, *fused.pose, fused.source))
+
+
+def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | None = None) -> int:
+    """Fuse until both upstream services ended their streams, or a signal."""
+    stop = stop or stop_on_signals()
+    stream = config.stream
+    bus = Bus(settings, stream.vehicle, "fusion", stream.mode)
+    try:
+        inbox = bus.inbox(bus.keys.init, bus.keys.imu, bus.keys.odom_radar, bus.keys.eos)
+        out = _Publisher(bus)
+        eos_pub = bus.publisher(bus.keys.eos, control=True)
+        bus.announce()
+        bus.start_status()
+        order = EventOrder(None if stream.mode == "lossless" else stream.live_hold_s)
+        fusion: Fusion | None = None
+        ended: set[str] = set()
+        early: list[Imu | OdomRadar] = []
+        last_t = float("-inf")
+        while not stop.is_set() and not {"replay", "radar_odometry"} <= ended:
+            item = inbox.get(0.1)
+            if item is not None:
+                try:
+                    message = decode(item[1])
+                except MessageError:
+                    bus.stats.add("rejected")
+                    continue
+                bus.stats.add("in")
+                if isinstance(message, Init) and fusion is None:
+                    fusion = Fusion(config, message.t, (message.x, message.y, message.yaw))
+                    bus.stats.state = "running"
+                elif isinstance(message, (Imu, OdomRadar)):
+                    (order.add if fusion is not None else early.append)(message)
+                elif isinstance(message, Eos):
+                    ended.add(message.source)
+            if fusion is None:
+                continue
+            for held in early:
+                order.add(held)
+            early.clear()
+            done = {"replay", "radar_odometry"} <= ended
+            for message in order.ready(flush=done):
+                if message.t < last_t:  # live mode: came after a later event went on without it
+                    bus.stats.add("late")
+                    continue
+                last_t = message.t
+                if isinstance(message, Imu):
+                    out.put(fusion.on_imu(ImuEvent(message.seq, message.t, message.wz, message.ax, message.ay, message.radar_before)))
+                else:
+                    out.put(fusion.on_radar(message.t, measurement_from(message)))
+            bus.stats.set("out", out.pose.sent)
+            bus.stats.set("forced", order.forced)
+        eos_pub.put(Eos(0, time.time(), "fusion", {"state": out.state.sent, "pose": out.pose.sent, "forced": order.forced}))
+        bus.stats.state = "stopped" if stop.is_set() else "done"
+    finally:
+        bus.close()
+    return 130 if stop.is_set() else 0
