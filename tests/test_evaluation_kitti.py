@@ -116,3 +116,26 @@ def test_planar_variant_ignores_height_drift():
     est[:, 2, 3] = 0.05 * gt[:, 0, 3]  # climbing 5% in the estimate only
     assert segment_errors(gt, est, planar=True).translation.max() == pytest.approx(0.0, abs=1e-12)
     assert segment_errors(gt, est, planar=False).translation.mean() == pytest.approx(0.05, rel=2e-3)
+
+
+def test_real_boreas_drive_with_a_scaled_estimate(boreas_gt):
+    """The real 19-minute Boreas route: chaining its own relative motions
+    stretched by 1% gives at most 1% (less on curved segments, whose chord is
+    shorter than the path) and no rotation drift. The segment count, 8392 at
+    step 4, was cross-checked against a line-by-line loop transcription of
+    kitti-odom-eval's calc_sequence_errors (same count, errors equal to 1e-12)."""
+    from fdrio.datasets.boreas import BoreasReader
+    from fdrio.geometry import compose, relative
+
+    gt = BoreasReader(boreas_gt).ground_truth()
+    pose = (0.0, 0.0, 0.0)
+    x, y, yaw = [0.0], [0.0], [0.0]
+    for k in range(1, len(gt)):
+        dx, dy, dyaw = relative((gt.x[k - 1], gt.y[k - 1], gt.yaw[k - 1]), (gt.x[k], gt.y[k], gt.yaw[k]))
+        pose = compose(pose, (1.01 * dx, 1.01 * dy, dyaw))
+        x.append(pose[0]), y.append(pose[1]), yaw.append(pose[2])
+    est = PoseSeries(gt.t, np.array(x), np.array(y), np.array(yaw))
+    m = evaluate_trajectory(gt, est, step=4)
+    assert m.n_segments == 8392
+    assert 0.8 < m.translation_error_percent <= 1.0 + 1e-9  # 0.887 on this route
+    assert m.rotation_error_deg_per_100m == pytest.approx(0.0, abs=1e-6)
