@@ -285,6 +285,14 @@ class RunLogWriter:
         }
         return self._write_json(PREVIEW_TOPIC, "foxglove.CompressedImage", message, _time_ns(stamp))
 
+    def metadata(self, name: str, values: dict[str, str]) -> bool:
+        """Record key-value facts about the run (configuration, sequence) as an MCAP metadata record."""
+        with self._lock:
+            if self._closed or self._busy:  # never inside another record (a signal handler's call)
+                return False
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in values.items()})
+            return True
+
     def close(self) -> None:
         """Finish the file (last chunk, summary, footer). Idempotent; safe from a signal handler.
 

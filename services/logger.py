@@ -14,6 +14,7 @@ Run: ``python -m fdrio.services.logger --out logs/run.mcap [--vehicle demo]``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from fdrio import __version__
 from fdrio.bus import Bus, BusSettings, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
@@ -137,10 +139,12 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     stop = stop_on_signals()
     log = RunLogWriter(args.out)
+    vehicle = args.vehicle or config.stream.vehicle
+    log.metadata("fdrio.run", {"vehicle": vehicle, "version": __version__, "config": json.dumps(config.to_dict())})
     recorder = LogRecorder(log, preview_every=args.preview_every, preview_size=args.preview_size, image_size=config.radar.image_size)
     end: float | None = None
     try:
-        bus = Bus(_bus_settings(args), args.vehicle or config.stream.vehicle, "logger", config.stream.mode)
+        bus = Bus(_bus_settings(args), vehicle, "logger", config.stream.mode)
         try:
             inbox = bus.inbox(bus.keys.all)
             bus.announce()

@@ -166,6 +166,10 @@ def test_logger_over_zenoh_records_a_run_and_exits_at_end_of_stream(tmp_path: Pa
         KEYS.init: 1, KEYS.scan: 3, KEYS.pose: 40, KEYS.eos: 1, POSE_TOPIC: 40, TF_TOPIC: 40, PREVIEW_TOPIC: 2,
     }
     assert topics[KEYS.status("fusion")] == 1  # a final status just after the end of stream is kept
+    with open(path, "rb") as f:
+        (run,) = make_reader(f).iter_metadata()
+    assert run.name == "fdrio.run" and run.metadata["vehicle"] == "t1"
+    assert json.loads(run.metadata["config"])["radar"]["image_size"] == 640
     poses = read_poses(path)
     np.testing.assert_array_equal(poses.y, [p.y for p in _poses(40)])
 
