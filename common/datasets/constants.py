@@ -26,7 +26,13 @@ NAVTECH_ENCODER_SIZE = 5600
 #: metadata columns in front of the power in Boreas/Oxford PNG rows
 NAVTECH_META_COLUMNS = 11
 
-#: Boreas switched radar firmware on 2021-09-21: finer range bins after it
+#: Boreas switched radar firmware on 2021-09-21: finer range bins after it.
+#: Checked in pyboreas 2.0.0 (utils/radar.py load_radar, data/metadata_splits.py):
+#: resolution 0.0596 m, 0.04381 m strictly after this second (by file-name time),
+#: encoder 5600, valid byte 255, near range below 2.5 m zeroed; data/calib.py:
+#: range offset -0.31 m. The devkit reads any width, so the bin counts below
+#: (3360 ~ 200 m, 6848 ~ 300 m) are not confirmed by it; a reader that meets
+#: another width says so, naming the file and both sizes.
 BOREAS_RESOLUTION_SWITCH_UNIX = 1632182400
 BOREAS_OLD = RadarGeometry(400, 3360, 0.0596, -0.31, 0.25, 0.2384)
 BOREAS_NEW = RadarGeometry(400, 6848, 0.04381, -0.31, 0.25, 0.2384)
