@@ -54,7 +54,7 @@ class LogRecorder:
         self.preview_size = preview_size
         self._image_size = image_size
         self._polar: PolarToCartesian | None = None
-        self._resolution = constants.BOREAS_OLD.cart_resolution
+        self._resolution = self._cover(constants.BOREAS_OLD.cart_resolution)
         self._clock_ns: int | None = None
         self._held: list[tuple[str, bytes, str]] = []
         self.received = 0
@@ -62,6 +62,7 @@ class LogRecorder:
         self.scans = 0
         self.rejected = 0
         self.previews = 0
+        self.preview_errors = 0
 
     def record(self, key: str, payload: bytes) -> bool:
         """Log one payload; True once the run's final end-of-stream marker arrived."""
@@ -106,14 +107,25 @@ class LogRecorder:
             self.log.pose(message.t, message.x, message.y, message.yaw)
             self.poses += 1
         elif isinstance(message, Init):
-            # The preview covers the same area as the odometry's image.
-            self._resolution = message.resolution * self._image_size / self.preview_size
+            self._resolution = self._cover(message.resolution)
             self._polar = None
         elif isinstance(message, Scan) and not message.error:
             if self.preview_every and self.scans % self.preview_every == 0:
-                self.log.radar_preview(message.t, self._preview(message))
-                self.previews += 1
+                self._log_preview(message)
             self.scans += 1
+
+    def _cover(self, odometry_resolution: float) -> float:
+        """Preview m/px that covers the same area as the odometry's image."""
+        return odometry_resolution * self._image_size / self.preview_size
+
+    def _log_preview(self, message: Scan) -> None:
+        try:
+            image = self._preview(message)
+        except ValueError:  # azimuths the polar warp cannot use: the raw scan is logged, no preview
+            self.preview_errors += 1
+            return
+        self.log.radar_preview(message.t, image)
+        self.previews += 1
 
     def _preview(self, message: Scan) -> NDArray[np.uint8]:
         if self._polar is None:
@@ -156,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
                     continue
                 if recorder.record(*item) and end is None:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
-                for name in ("received", "rejected", "poses", "previews"):
+                for name in ("received", "rejected", "poses", "previews", "preview_errors"):
                     bus.stats.set(name, getattr(recorder, name))
         finally:
             bus.stats.state = "stopped" if end is None else "done"

@@ -104,6 +104,18 @@ def test_radar_preview_is_cartesian_with_forward_up(tmp_path: Path, azimuth: flo
     np.testing.assert_allclose(bright.mean(axis=0), row_col, atol=3)
 
 
+def test_a_scan_the_preview_cannot_warp_is_still_logged_and_counted(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    recorder = LogRecorder(RunLogWriter(path), preview_every=1)
+    scan = _scan(0)
+    backwards = m.Scan(0, scan.t, scan.t, 0, scan.power, scan.azimuths[::-1].copy(), scan.azimuth_times, 0.5, 0.0)
+    recorder.record(KEYS.scan, m.encode(backwards))
+    recorder.record(KEYS.scan, m.encode(_scan(1)))
+    recorder.close()
+    assert (recorder.preview_errors, recorder.previews) == (1, 1)
+    assert _topics(path) == {KEYS.scan: 2, PREVIEW_TOPIC: 1}
+
+
 def test_held_wall_clock_messages_are_written_even_without_sensor_data(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     recorder = LogRecorder(RunLogWriter(path))
