@@ -91,6 +91,16 @@ def test_estimate_outside_the_ground_truth_times_is_refused():
         evaluate_trajectory(gt, late)
 
 
+def test_repeated_times_collapse_and_backward_times_are_refused():
+    gt = straight(500.0)
+    est = straight(500.0, scale=1.01)
+    doubled = PoseSeries(np.repeat(est.t, 2), np.repeat(est.x, 2), np.repeat(est.y, 2), np.repeat(est.yaw, 2))
+    assert evaluate_trajectory(gt, doubled).to_dict() == evaluate_trajectory(gt, est).to_dict()
+    backwards = PoseSeries(est.t[::-1], est.x, est.y, est.yaw)
+    with pytest.raises(EvaluationError, match=r"estimate's times must increase: pose 1 at"):
+        evaluate_trajectory(gt, backwards)
+
+
 def test_partial_estimate_only_scores_covered_segments():
     gt = straight(1000.0, spacing_m=1.0)
     est = straight(1000.0, spacing_m=1.0, scale=1.01)

@@ -153,8 +153,8 @@ def segment_errors(
 def match_to_ground_truth(gt: PoseSeries, est: PoseSeries) -> tuple[PoseSeries, NDArray[np.bool_]]:
     """The estimate interpolated at the ground-truth times (with the ground
     truth's stamps), and which ground-truth frames lie in the estimate's span."""
-    _check_times(gt, "ground truth")
-    _check_times(est, "estimate")
+    gt = _check_times(gt, "ground truth")
+    est = _check_times(est, "estimate")
     x, y, yaw = interpolate_poses(est.t, est.x, est.y, est.yaw, gt.t)
     valid = (gt.t >= est.t[0] - _TIME_TOLERANCE) & (gt.t <= est.t[-1] + _TIME_TOLERANCE)
     if not valid.any():
@@ -168,7 +168,7 @@ def match_to_ground_truth(gt: PoseSeries, est: PoseSeries) -> tuple[PoseSeries, 
 def anchor_to_ground_truth(gt: PoseSeries, est: PoseSeries) -> PoseSeries:
     """Move the whole estimate rigidly so that its first pose equals the ground
     truth at that time (the paper's "first pose from ground truth"); no fit."""
-    _check_times(est, "estimate")
+    est = _check_times(est, "estimate")
     gx, gy, gyaw = (float(v[0]) for v in interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, est.t[:1]))
     dyaw = gyaw - float(est.yaw[0])
     c, s = np.cos(dyaw), np.sin(dyaw)
@@ -186,6 +186,7 @@ def evaluate_trajectory(
     name: str = "",
 ) -> Metrics:
     """2-D KITTI drift of ``est`` against ``gt`` (see the module docstring)."""
+    gt = _check_times(gt, "ground truth")
     matched, valid = match_to_ground_truth(gt, est)
     g = poses_to_matrices(gt)
     errors = segment_errors(g, poses_to_matrices(matched), step, lengths, planar=True, valid=valid)
@@ -251,12 +252,24 @@ def mean_metrics(metrics: Sequence[Metrics], name: str = "mean") -> Metrics:
     )
 
 
-def _check_times(poses: PoseSeries, what: str) -> None:
+def _check_times(poses: PoseSeries, what: str) -> PoseSeries:
+    """``poses`` with repeated times collapsed to their last pose (a log
+    carries one pose per event, and an IMU sample and a scan may share a
+    time); times that go backwards are an error."""
     if len(poses) < 2:
         raise EvaluationError(f"the {what} has {len(poses)} pose(s); at least 2 are needed")
-    bad = np.flatnonzero(np.diff(poses.t) <= 0)
+    steps = np.diff(poses.t)
+    bad = np.flatnonzero(steps < 0)
     if bad.size:
         i = int(bad[0]) + 1
         raise EvaluationError(
             f"the {what}'s times must increase: pose {i} at {poses.t[i]:.6f} s follows {poses.t[i - 1]:.6f} s"
         )
+    if not (steps == 0).any():
+        return poses
+    keep = np.append(steps > 0, True)
+    stamps = poses.stamps[keep] if len(poses.stamps) == len(poses) else poses.stamps
+    out = PoseSeries(poses.t[keep], poses.x[keep], poses.y[keep], poses.yaw[keep], stamps)
+    if len(out) < 2:
+        raise EvaluationError(f"the {what} has all its poses at one time")
+    return out
