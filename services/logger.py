@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -69,6 +70,8 @@ class LogRecorder:
         self.received += 1
         try:
             message: Message | None = decode(payload)
+            if not isinstance(message, _WALL_CLOCK) and not (math.isfinite(message.t) and message.t >= 0):
+                raise MessageError(f"{message.SCHEMA}: sensor time {message.t!r} is not a time")
         except MessageError:
             message = None  # logged raw anyway: a foreign message is evidence
             self.rejected += 1
@@ -76,8 +79,9 @@ class LogRecorder:
         if message is None or isinstance(message, _WALL_CLOCK):
             self._log_on_sensor_clock(key, payload, schema)
         else:
-            self._advance_clock(int(round(message.t * 1e9)))
-            self.log.raw(key, payload, self._clock_ns, schema)
+            time_ns = int(round(message.t * 1e9))
+            self._advance_clock(time_ns)
+            self.log.raw(key, payload, time_ns, schema)
             self._route(message)
         return message is not None and is_final_eos(message)
 

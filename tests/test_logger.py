@@ -56,14 +56,15 @@ def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_p
     done += [recorder.record(KEYS.scan, m.encode(_scan(i))) for i in range(12)]
     done += [recorder.record(KEYS.pose, m.encode(p)) for p in _poses(20)]
     done += [recorder.record(KEYS.imu, b"\x93not a message")]
+    done += [recorder.record(KEYS.pose, m.encode(m.Pose(99, float("nan"), 0.0, 0.0, 0.0, "imu")))]
     done += [recorder.record(KEYS.eos, m.encode(m.Eos(0, time.time(), "radar_odometry", {"odom": 12})))]
     assert not any(done)
     assert recorder.record(KEYS.eos, m.encode(m.Eos(1, time.time(), "fusion", {"pose": 20})))
     recorder.close()
 
-    assert recorder.rejected == 1 and recorder.previews == 3  # scans 0, 5, 10
+    assert recorder.rejected == 2 and recorder.previews == 3  # scans 0, 5, 10
     assert _topics(path) == {
-        KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 20, KEYS.imu: 1, KEYS.eos: 2,
+        KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 21, KEYS.imu: 1, KEYS.eos: 2,
         POSE_TOPIC: 20, TF_TOPIC: 20, PREVIEW_TOPIC: 3,
     }
     raw = {msg.topic: msg for msg in RunLogReader(path).messages([KEYS.scan, KEYS.imu, KEYS.status("replay")])}
@@ -74,6 +75,8 @@ def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_p
     info = summarize(path)
     assert info["start_s"] == pytest.approx(T0) and info["end_s"] == pytest.approx(_scan(11).t)
     assert raw[KEYS.status("replay")].log_time_ns == int(T0 * 1e9)
+    raw_pose_times = [msg.log_time_ns for msg in RunLogReader(path).messages([KEYS.pose])]
+    assert raw_pose_times[:20] == [round(p.t * 1e9) for p in _poses(20)]  # each at its own sensor time
     poses = read_poses(path)
     np.testing.assert_array_equal(poses.x, [p.x for p in _poses(20)])
     np.testing.assert_array_equal(poses.t, [p.t for p in _poses(20)])
