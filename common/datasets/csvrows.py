@@ -98,11 +98,20 @@ def read_rows(
     )
 
 
-def read_rows_or_report(path: Path, columns: Sequence[str], report: InputReport, **kwargs: object) -> CsvRows | None:
+def read_rows_or_report(
+    path: Path,
+    columns: Sequence[str],
+    report: InputReport,
+    *,
+    header: bool,
+    int_columns: Sequence[int] = (),
+    time_column: int | None = 0,
+    delimiter: str | None = ",",
+) -> CsvRows | None:
     """:func:`read_rows` for an optional stream: a file-level problem is
     reported (raised in strict mode) and gives ``None`` instead of an error."""
     try:
-        return read_rows(path, columns, report, **kwargs)  # type: ignore[arg-type]
+        return read_rows(path, columns, report, header=header, int_columns=int_columns, time_column=time_column, delimiter=delimiter)
     except DatasetError as err:
         report.problem(str(err))
         return None

@@ -82,6 +82,11 @@ def base_from_sensor(extrinsic: tuple[float, float, float, float]) -> NDArray[np
     return t
 
 
+def body_from_imu() -> NDArray[np.float64]:
+    """Rotation taking IMU-frame vectors into the body (radar) frame."""
+    return (rigid_inverse(base_from_sensor(MULRAN_BASE_RADAR)) @ base_from_sensor(MULRAN_BASE_IMU))[:3, :3]
+
+
 def quaternion_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation matrices (n, 3, 3) of (n, 4) quaternions (x, y, z, w), normalised."""
     x, y, z, w = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
@@ -152,7 +157,7 @@ class MulranReader(SequenceReader):
         world_imu = quaternion_matrix(rows.values[:, 1:5])
         gravity = world_imu[:, 2, :] * GRAVITY  # world up, seen from the IMU: R^T e_z
         specific = rows.values[:, 11:14] - gravity
-        body_imu = self._body_from_imu()
+        body_imu = body_from_imu()
         gyro = rows.values[:, 8:11] @ body_imu.T
         accel = specific @ body_imu.T
         t = np.array([int(v) / 10**9 for v in rows.ints[:, 0]])
@@ -170,10 +175,6 @@ class MulranReader(SequenceReader):
         t = np.array([int(v) / 10**9 for v in stamps])
         yaw = np.arctan2(world_radar[:, 1, 0], world_radar[:, 0, 0])
         return PoseSeries(t, world_radar[:, 0, 3].copy(), world_radar[:, 1, 3].copy(), yaw, stamps)
-
-    @staticmethod
-    def _body_from_imu() -> NDArray[np.float64]:
-        return (rigid_inverse(base_from_sensor(MULRAN_BASE_RADAR)) @ base_from_sensor(MULRAN_BASE_IMU))[:3, :3]
 
 
 class MulranWriter(SequenceWriter):
@@ -209,7 +210,7 @@ class MulranWriter(SequenceWriter):
         """17-column ``xsens_imu.csv``: level orientation (identity quaternion,
         so the reader removes gravity from z only), gravity added back on z,
         roll/pitch rates 0, magnetometer 0."""
-        imu_body = MulranReader._body_from_imu().T
+        imu_body = body_from_imu().T
         n = len(imu)
         zeros = np.zeros(n)
         gyro = np.c_[zeros, zeros, imu.wz] @ imu_body.T
