@@ -71,8 +71,8 @@ class WorldConfig:
     vegetation_transmission: float = 0.5
     #: ground clutter: scatterers per m^2 within ``clutter_width`` of the road, echo at 10 m
     clutter_density: float = 0.2
-    clutter_width: float = 60.0
-    clutter_db: float = 44.0
+    clutter_width: float = 45.0
+    clutter_db: float = 42.0
     #: moving vehicles per km of route and their speed range, m/s
     movers_per_km: float = 12.0
     mover_speed: tuple[float, float] = (4.0, 15.0)
@@ -84,15 +84,20 @@ class WorldConfig:
 class RenderConfig:
     """The radar sensor model (per-azimuth rendering to 8-bit log power)."""
 
-    #: two-way -3 dB beam width, degrees
+    #: one-way -3 dB beam width, degrees (the two-way pattern is its square)
     beam_width_deg: float = 1.8
     #: side-lobe level relative to the main lobe, dB, and its angular extent, degrees
     side_lobe_db: float = -24.0
     side_lobe_extent_deg: float = 6.0
     #: range spread of one echo (Gaussian sigma), metres
-    range_spread_m: float = 0.45
+    range_spread_m: float = 0.3
+    #: range side lobes of the FFT response: level relative to the peak, dB, and extent, metres
+    range_side_lobe_db: float = -48.0
+    range_side_lobe_extent_m: float = 3.0
     #: speckle: log-normal spread of an echo's strength from scan to scan, dB
     speckle_db: float = 5.0
+    #: receiver gain added to every echo, dB (sets the overall brightness)
+    gain_db: float = 8.0
     #: echo loss per decade of range, dB (30: between point target 40 and surface 20)
     range_loss_db: float = 22.0
     #: extra two-way atmospheric / foliage attenuation, dB per metre

@@ -8,17 +8,44 @@ together with the one number that is easy to get wrong, the distribution of
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..datasets.base import RadarScan
+from ..datasets.base import DatasetError, RadarScan
 from ..datasets.constants import OXFORD
 from ..datasets.navtech_png import decode_rows
 from ..datasets.png import read_gray_png
 
 OXFORD_CREDIT = "Oxford Radar RobotCar Dataset (Barnes et al. 2020), CC BY-NC-SA 4.0"
+
+
+def default_oxford_scan() -> Path | None:
+    """The first real scan of the shared ``oxford-tiny`` data (``FDRIO_SHARED_DATA``
+    or ``../shared/data`` beside the repository), if it is there."""
+    shared = Path(os.environ.get("FDRIO_SHARED_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+    scans = sorted((shared / "oxford-tiny" / "radar").glob("*.png"))
+    return scans[0] if scans else None
+
+
+def simulated_scan(sequence: Path | None, seed: int = 0) -> RadarScan:
+    """The middle scan of a simulated sequence folder, or (no folder) a scan
+    20 s into a fresh in-memory simulation of a Boreas drive."""
+    if sequence is not None:
+        from ..datasets.registry import open_sequence
+
+        reader = open_sequence(sequence, strict=True)
+        paths = reader.scan_paths()
+        if not paths:
+            raise DatasetError(f"{sequence}: no radar scans")
+        return reader.read_scan(paths[len(paths) // 2])
+    from .config import SimConfig
+    from .sequence import Simulation
+
+    sim = Simulation(SimConfig(seed=seed, seconds=25.0), "boreas")
+    return sim.scan(min(80, sim.n_scans - 1))
 
 
 def read_oxford_png(path: Path) -> RadarScan:

@@ -12,8 +12,9 @@ scan matcher must survive):
 * the echo field is coherent: scatterers add as complex amplitudes with
   random phases, so neighbouring echoes interfere (speckle), and each echo's
   strength also fluctuates from scan to scan;
-* the antenna pattern (Gaussian main lobe of ``beam_width_deg`` with side
-  lobes) and the range response (a few bins) are convolutions of that field;
+* the antenna pattern (two-way Gaussian main lobe from the one-way
+  ``beam_width_deg``, side lobes) and the range response (a few bins and a
+  side-lobe skirt) are convolutions of that field, done by FFT;
 * Doppler: an FMCW up-chirp measures a closing target nearer by
   ``beta * closing speed`` (Burnett et al., RA-L 2021, where the correction
   adds ``beta * v . u`` back along the ray);
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import convolve1d
+from scipy import fft as sp_fft
 
 from ..datasets.constants import RadarGeometry
 from .config import RenderConfig
@@ -78,22 +79,36 @@ def occlusion_buffer(occ: Occluders, ox: FloatArray, oy: FloatArray, world_angle
     return rng_k, trans, surf
 
 
-def _beam_kernel(cfg: RenderConfig, az_step: float) -> FloatArray:
-    """Two-way antenna amplitude pattern sampled at the azimuth spacing."""
-    extent = np.radians(cfg.side_lobe_extent_deg)
-    half = int(np.ceil(extent / az_step))
-    d = np.arange(-half, half + 1) * az_step
+def _beam_kernel(cfg: RenderConfig, az_step: float, n_az: int) -> FloatArray:
+    """Two-way antenna amplitude pattern on the azimuth grid, centred on index 0
+    (circular: the sweep closes on itself)."""
+    d = np.mod(np.arange(n_az) * az_step + np.pi, 2 * np.pi) - np.pi
     fwhm = np.radians(cfg.beam_width_deg)
-    main_db = -12.0 * (d / fwhm) ** 2
-    side_db = cfg.side_lobe_db - 6.0 * np.abs(d) / extent
+    main_db = -24.0 * (d / fwhm) ** 2  # twice the one-way Gaussian -3 dB at fwhm / 2
+    extent = np.radians(cfg.side_lobe_extent_deg)
+    side_db = np.where(np.abs(d) <= extent, cfg.side_lobe_db - 6.0 * np.abs(d) / extent, -200.0)
     return 10.0 ** (np.maximum(main_db, side_db) / 20.0)
 
 
-def _range_kernel(cfg: RenderConfig, resolution: float) -> FloatArray:
-    sigma = max(cfg.range_spread_m / resolution, 0.3)
-    half = int(np.ceil(3 * sigma))
-    d = np.arange(-half, half + 1)
-    return np.exp(-0.5 * (d / sigma) ** 2)
+def _range_kernel(cfg: RenderConfig, resolution: float, n_fft: int) -> FloatArray:
+    """Range response (Gaussian main lobe, side-lobe skirt) on an ``n_fft`` grid centred on 0."""
+    d = (np.mod(np.arange(n_fft) + n_fft // 2, n_fft) - n_fft // 2) * resolution
+    main_db = 20.0 * np.log10(np.maximum(np.exp(-0.5 * (d / cfg.range_spread_m) ** 2), 1e-10))
+    extent = cfg.range_side_lobe_extent_m
+    side_db = np.where(np.abs(d) <= extent, cfg.range_side_lobe_db - 15.0 * np.abs(d) / extent, -200.0)
+    return 10.0 ** (np.maximum(main_db, side_db) / 20.0)
+
+
+def _respond(field: NDArray[np.complex64], cfg: RenderConfig, az_step: float, resolution: float) -> NDArray[np.complex64]:
+    """Convolve the echo field with the beam (circular in azimuth) and the range
+    response (zero-padded in range), in the Fourier domain."""
+    n_az, n_bins = field.shape
+    n_fft = sp_fft.next_fast_len(n_bins + int(np.ceil(cfg.range_side_lobe_extent_m / resolution)) + 8)
+    beam = sp_fft.fft(_beam_kernel(cfg, az_step, n_az))
+    rker = sp_fft.fft(_range_kernel(cfg, resolution, n_fft))
+    spectrum = sp_fft.fft2(field, s=(n_az, n_fft))
+    spectrum *= (beam[:, None] * rker[None, :]).astype(np.complex64)
+    return sp_fft.ifft2(spectrum)[:, :n_bins]
 
 
 def _assign_azimuths(scat: Scatterers, px: FloatArray, py: FloatArray, pyaw: FloatArray, az0: float, az_step: float) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
@@ -142,7 +157,7 @@ def render_scan(
     in_front = (hit_r[ray] < rng_m[:, None] - 0.2) & (hit_s[ray] != scat.surface[:, None])
     transmission = np.prod(np.where(in_front, hit_t[ray], 1.0), axis=1)
 
-    level = scat.level_db.copy()
+    level = scat.level_db + cfg.gain_db
     world_dir = np.arctan2(scat.y - py[a], scat.x - px[a])
     facing = np.isfinite(scat.normal)
     if facing.any():
@@ -169,11 +184,8 @@ def render_scan(
     level = np.concatenate([level, level[ghost] - cfg.ghost_loss_db])
 
     # --- coherent deposit (bilinear in azimuth and range), then beam and range response
-    field = _deposit(frac, (measured - geometry.range_offset) / geometry.range_resolution, level, n_az, n_bins, rng)
-    beam = _beam_kernel(cfg, az_step).astype(np.float32)
-    rker = _range_kernel(cfg, geometry.range_resolution).astype(np.float32)
-    re = convolve1d(convolve1d(field.real, beam, axis=0, mode="wrap"), rker, axis=1, mode="constant")
-    im = convolve1d(convolve1d(field.imag, beam, axis=0, mode="wrap"), rker, axis=1, mode="constant")
+    field = _respond(_deposit(frac, (measured - geometry.range_offset) / geometry.range_resolution, level, n_az, n_bins, rng), cfg, az_step, geometry.range_resolution)
+    re, im = np.ascontiguousarray(field.real), np.ascontiguousarray(field.imag)
 
     # --- receiver: leakage, noise floor, integer amplitude, 20 log10, saturation
     r_bins = np.arange(n_bins) * geometry.range_resolution + geometry.range_offset
