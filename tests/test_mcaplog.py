@@ -292,3 +292,28 @@ def test_a_log_without_poses_is_an_error(tmp_path: Path) -> None:
         log.raw(IMU_TOPIC, b"x", 1, "fdrio.Imu")
     with pytest.raises(RunLogError, match="no poses"):
         read_poses(path)
+
+
+def test_fdrio_evaluate_on_a_log_gives_the_metrics_of_the_same_poses_in_a_file(tmp_path: Path, boreas_gt: Path) -> None:
+    """Real Boreas ground truth, a drifting estimate: the .mcap and the TUM file score the same."""
+    from fdrio.cli import main
+    from fdrio.cli.evaluate import load_ground_truth
+    from fdrio.datasets.base import PoseSeries
+    from fdrio.evaluation.formats import write_tum
+
+    gt = load_ground_truth(boreas_gt)
+    drift = np.linspace(0.0, 0.05, len(gt))  # a slowly growing heading and scale error
+    est = PoseSeries(gt.t, gt.x * (1 + drift), gt.y * (1 - drift), gt.yaw + drift)
+    with RunLogWriter(tmp_path / "run.mcap") as log:
+        for row in zip(est.t, est.x, est.y, est.yaw):
+            log.pose(*row)
+    write_tum(tmp_path / "est.txt", est)
+    scores = []
+    for name in ("run.mcap", "est.txt"):
+        out = tmp_path / f"{name}.json"
+        assert main(["evaluate", "--gt", str(boreas_gt), "--est", str(tmp_path / name), "--json", str(out)]) == 0
+        scores.append(json.loads(out.read_text()))
+    from_log, from_file = scores
+    assert from_log["translation_error_percent"] > 0.1  # the drift is seen
+    assert from_log["translation_error_percent"] == pytest.approx(from_file["translation_error_percent"], rel=1e-6)
+    assert from_log["rotation_error_deg_per_100m"] == pytest.approx(from_file["rotation_error_deg_per_100m"], rel=1e-6)
