@@ -303,7 +303,8 @@ def test_fdrio_evaluate_on_a_log_gives_the_metrics_of_the_same_poses_in_a_file(t
 
     gt = load_ground_truth(boreas_gt)
     drift = np.linspace(0.0, 0.05, len(gt))  # a slowly growing heading and scale error
-    est = PoseSeries(gt.t, gt.x * (1 + drift), gt.y * (1 - drift), gt.yaw + drift)
+    x0, y0 = gt.x[0], gt.y[0]
+    est = PoseSeries(gt.t, x0 + (gt.x - x0) * (1 + drift), y0 + (gt.y - y0) * (1 - drift), gt.yaw + drift)
     with RunLogWriter(tmp_path / "run.mcap") as log:
         for row in zip(est.t, est.x, est.y, est.yaw):
             log.pose(*row)
@@ -314,6 +315,6 @@ def test_fdrio_evaluate_on_a_log_gives_the_metrics_of_the_same_poses_in_a_file(t
         assert main(["evaluate", "--gt", str(boreas_gt), "--est", str(tmp_path / name), "--json", str(out)]) == 0
         scores.append(json.loads(out.read_text()))
     from_log, from_file = scores
-    assert from_log["translation_error_percent"] > 0.1  # the drift is seen
+    assert 0.1 < from_log["translation_error_percent"] < 20  # the drift is seen
     assert from_log["translation_error_percent"] == pytest.approx(from_file["translation_error_percent"], rel=1e-6)
     assert from_log["rotation_error_deg_per_100m"] == pytest.approx(from_file["rotation_error_deg_per_100m"], rel=1e-6)
