@@ -156,3 +156,14 @@ def test_mulran_scan_of_the_wrong_shape(tmp_path: Path) -> None:
     assert_reported(
         lambda s: MulranReader(tmp_path, strict=s), scans_of, r"1566535000375000000.png: image is 400 x 3360, a MulRan scan is 3360 x 400", kept=1
     )
+
+
+def test_mulran_imu_row_without_an_orientation(tmp_path: Path) -> None:
+    from fdrio.datasets.csvrows import write_rows
+    from fdrio.datasets.mulran import MulranReader
+
+    good = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.5, 0.0, 9.8, 0.0, 0.0, 0.0)
+    zero_q = (0.0, 0.0, 0.0, 0.0) + good[4:]
+    stamps = [1566535000000000000 + k * 10_000_000 for k in range(3)]
+    write_rows(tmp_path / "sensor_data" / "xsens_imu.csv", [(stamps[0], *good), (stamps[1], *zero_q), (stamps[2], *good)])
+    assert_reported(lambda s: MulranReader(tmp_path, strict=s), imu_of, r"xsens_imu.csv: line 2: orientation quaternion", kept=2)

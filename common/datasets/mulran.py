@@ -154,13 +154,20 @@ class MulranReader(SequenceReader):
         rows = read_rows_or_report(path, IMU_COLUMNS, self.report, header=False, int_columns=(0,))
         if rows is None:
             return None
-        world_imu = quaternion_matrix(rows.values[:, 1:5])
+        values, stamps = rows.values, rows.ints[:, 0]
+        degenerate = np.linalg.norm(values[:, 1:5], axis=1) < 0.5  # a unit quaternion is needed for gravity
+        for line in rows.lines[degenerate]:
+            self.report.problem(f"{path}: line {line}: orientation quaternion is not a rotation (norm < 0.5)")
+        values, stamps = values[~degenerate], stamps[~degenerate]
+        if not len(values):
+            return None
+        world_imu = quaternion_matrix(values[:, 1:5])
         gravity = world_imu[:, 2, :] * GRAVITY  # world up, seen from the IMU: R^T e_z
-        specific = rows.values[:, 11:14] - gravity
+        specific = values[:, 11:14] - gravity
         body_imu = body_from_imu()
-        gyro = rows.values[:, 8:11] @ body_imu.T
+        gyro = values[:, 8:11] @ body_imu.T
         accel = specific @ body_imu.T
-        t = np.array([int(v) / 10**9 for v in rows.ints[:, 0]])
+        t = np.array([int(v) / 10**9 for v in stamps])
         return ImuSeries(t, gyro[:, 2].copy(), accel[:, 0].copy(), accel[:, 1].copy())
 
     def ground_truth(self) -> PoseSeries | None:
