@@ -8,7 +8,8 @@ marker (then the process exits 0, which tells the launcher it is done) and on
 SIGINT/SIGTERM. After the final marker it keeps recording for ``--drain-s``
 (the services publish their final status just after their end of stream).
 
-Run: ``python -m fdrio.services.logger --out logs/run.mcap [--vehicle demo]``.
+Run: ``fdrio service logger --out logs/run.mcap [--vehicle demo]`` (or
+``python -m fdrio.services.logger ...``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdrio import __version__
-from fdrio.bus import Bus, BusSettings, stop_on_signals
+from fdrio.bus import Bus, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.base import RadarScan
@@ -141,15 +142,6 @@ class LogRecorder:
         return np.clip(self._polar(scan) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
-def _bus_settings(args: argparse.Namespace) -> BusSettings:
-    defaults = BusSettings()
-    return BusSettings(
-        listen=tuple(args.listen) or defaults.listen,
-        connect=tuple(args.connect) or defaults.connect,
-        zenoh_config=args.zenoh_config,
-    )
-
-
 def run(args: argparse.Namespace) -> int:
     """Subscribe, record until the final end of stream or a signal, finish the file."""
     config = load_config(args.config)
@@ -160,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     recorder = LogRecorder(log, preview_every=args.preview_every, preview_size=args.preview_size, image_size=config.radar.image_size)
     end: float | None = None
     try:
-        bus = Bus(_bus_settings(args), vehicle, "logger", config.stream.mode)
+        bus = Bus(settings_from_args(args), vehicle, "logger", config.stream.mode)
         try:
             inbox = bus.inbox(bus.keys.all)
             bus.announce()
@@ -188,9 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, required=True, help="MCAP file to write")
     parser.add_argument("--config", type=Path, default=None, help="fdrio TOML configuration")
     parser.add_argument("--vehicle", default=None, help="namespace (default: stream.vehicle of the config)")
-    parser.add_argument("--listen", action="append", default=[], help="zenoh endpoint to listen on (repeatable)")
-    parser.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
-    parser.add_argument("--zenoh-config", type=Path, default=None, help="zenoh json5 file (replaces --listen/--connect)")
+    add_bus_arguments(parser)
     parser.add_argument("--preview-every", type=int, default=10, help="radar preview image every N-th scan (0: none)")
     parser.add_argument("--drain-s", type=float, default=0.5, help="keep recording this long after the final end of stream")
     parser.add_argument("--preview-size", type=int, default=320, help="preview image side, pixels")

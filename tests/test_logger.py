@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -130,19 +129,14 @@ def test_held_wall_clock_messages_are_written_even_without_sensor_data(tmp_path:
 # --- the real service over Zenoh on loopback ---------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture()
 def hub():
     """This test's zenoh peer, listening on a free loopback port; the logger connects to it."""
-    bus_module = pytest.importorskip("fdrio.bus")
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    bus = bus_module.Bus(bus_module.BusSettings(listen=(endpoint,), connect=()), "t1", "replay")
-    yield bus, endpoint
+    from fdrio.bus import Bus, free_port, loopback
+
+    port = free_port()
+    bus = Bus(loopback(port, hub=True), "t1", "replay")
+    yield bus, f"tcp/127.0.0.1:{port}"
     bus.close(linger=0.0)
 
 
