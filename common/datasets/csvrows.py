@@ -67,6 +67,9 @@ def read_rows(
         if names != list(columns):
             raise DatasetError(f"{path}: line 1: unexpected header {lines[0].strip()!r}, expected {','.join(columns)!r}")
         first = 1
+    clean = _clean_table(lines[first:], first, columns, int_columns, time_column, delimiter)
+    if clean is not None:
+        return clean
     kept_lines: list[int] = []
     kept_ints: list[list[int]] = []
     kept_values: list[list[float]] = []
@@ -96,6 +99,36 @@ def read_rows(
         np.asarray(kept_ints, np.int64).reshape(len(kept_lines), len(int_columns)),
         np.asarray(kept_values, np.float64),
     )
+
+
+def _clean_table(
+    body: list[str],
+    first: int,
+    columns: Sequence[str],
+    int_columns: Sequence[int],
+    time_column: int | None,
+    delimiter: str | None,
+) -> CsvRows | None:
+    """The whole table at numpy speed when every row is good (the usual case);
+    ``None`` sends the file through the row-by-row checks, which name the bad line."""
+    if not body or any(not line.strip() for line in body):
+        return None
+    try:
+        values = np.loadtxt(body, delimiter=delimiter, dtype=np.float64, ndmin=2, comments=None)
+        ints = (
+            np.loadtxt(body, delimiter=delimiter, dtype=np.int64, ndmin=2, comments=None, usecols=tuple(int_columns))
+            if int_columns
+            else np.zeros((len(body), 0), np.int64)
+        )
+    except ValueError:
+        return None
+    if values.shape != (len(body), len(columns)) or not np.all(np.isfinite(values)):
+        return None
+    if time_column is not None:
+        times = ints[:, list(int_columns).index(time_column)] if time_column in int_columns else values[:, time_column]
+        if np.any(np.diff(times) <= 0):
+            return None
+    return CsvRows(np.arange(first + 1, first + 1 + len(body), dtype=np.int64), ints, values)
 
 
 def read_rows_or_report(
