@@ -175,15 +175,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="fdrio-logger", description=__doc__.split("\n\n")[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The logger's options, for its own parser and for ``fdrio service logger``."""
     parser.add_argument("--out", type=Path, required=True, help="MCAP file to write")
     parser.add_argument("--config", type=Path, default=None, help="fdrio TOML configuration")
     parser.add_argument("--vehicle", default=None, help="namespace (default: stream.vehicle of the config)")
     add_bus_arguments(parser)
     parser.add_argument("--preview-every", type=int, default=10, help="radar preview image every N-th scan (0: none)")
-    parser.add_argument("--drain-s", type=float, default=0.5, help="keep recording this long after the final end of stream")
     parser.add_argument("--preview-size", type=int, default=320, help="preview image side, pixels")
+    parser.add_argument("--drain-s", type=float, default=0.5, help="keep recording this long after the final end of stream")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fdrio-logger", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
     return parser
 
 
