@@ -153,8 +153,9 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
                     out.put(fusion.on_radar(message.t, measurement_from(message)))
             bus.stats.set("out", out.pose.sent)
             bus.stats.set("forced", order.forced)
-        eos_pub.put(Eos(0, time.time(), "fusion", {"state": out.state.sent, "pose": out.pose.sent, "forced": order.forced}))
-        bus.stats.state = "stopped" if stop.is_set() else "done"
+        eos_pub.put(Eos(0, time.time(), "fusion", {"state": out.state.sent, "pose": out.pose.sent, "forced": order.forced, "rejected": bus.stats.counts.get("rejected", 0), "late": bus.stats.counts.get("late", 0)}))
+        interrupted = stop.is_set()
+        bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()
-    return 130 if stop.is_set() else 0
+    return 130 if interrupted else 0

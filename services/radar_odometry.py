@@ -91,11 +91,12 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
         loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
         loop.serve(control, scans, stop)
         eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
-        bus.stats.state = "stopped" if stop.is_set() else "done"
+        interrupted = stop.is_set()
+        bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()
         pool.shutdown(cancel_futures=True)
-    return 130 if stop.is_set() else 0
+    return 130 if interrupted else 0
 
 
 class _Loop:

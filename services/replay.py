@@ -118,7 +118,8 @@ def run(
             bus.stats.set("imu_out", imu_pub.sent)
         bus.stats.set("rejected", credit.rejected)
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent}))
-        bus.stats.state = "stopped" if stop.is_set() else "done"
+        interrupted = stop.is_set()
+        bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()
-    return 130 if stop.is_set() else 0
+    return 130 if interrupted else 0

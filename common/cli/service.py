@@ -34,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             sub.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed")
             sub.add_argument("--wait-for", default=None, help="comma-separated services to wait for (default: radar_odometry,fusion,logger)")
         sub.set_defaults(func=run)
-    logger = names.add_parser("logger", help="the MCAP logger (its own options: fdrio service logger --help)", add_help=False)
+    # "+" as its only option prefix: every "--option" goes through to the logger's own parser
+    logger = names.add_parser("logger", help="the MCAP logger (its own options: fdrio service logger --help)", add_help=False, prefix_chars="+")
     logger.add_argument("logger_args", nargs=argparse.REMAINDER)
     logger.set_defaults(func=run)
 

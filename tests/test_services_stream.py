@@ -1,0 +1,231 @@
+"""The streaming system end to end: real service processes over zenoh on loopback.
+
+A tiny Boreas-layout sequence (10 scans of point reflectors, 100 Hz IMU) is
+written with the dataset writer; the services' poses must equal
+``run_offline``'s, every sequence number must be accounted for, live mode under
+an overloaded odometry must drop, count and finish, and malformed messages
+must be counted, not crash a service.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdrio import messages as m
+from fdrio.bus import Bus, free_port, loopback
+from fdrio.config import load_config
+from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
+from fdrio.datasets.registry import open_sequence, writer_for
+from fdrio.pipeline import run_offline
+from fdrio.services import fusion, radar_odometry
+from fdrio.services.launcher import launch
+
+mcap_reader = pytest.importorskip("mcap.reader")
+
+T0 = 1628170440.0  # old Boreas firmware: 0.0596 m bins
+N_SCANS, N_AZ, N_BINS = 10, 400, 3360
+SPEED, YAW_RATE = 5.0, 0.1
+CONFIG_TOML = """
+[radar]
+image_size = 128
+[stream]
+vehicle = "test"
+workers = 2
+"""
+
+
+def _pose(t: float) -> tuple[float, float, float]:
+    """Constant speed and yaw rate from the origin at T0 (an arc)."""
+    dt = t - T0
+    yaw = YAW_RATE * dt
+    return SPEED / YAW_RATE * np.sin(yaw), SPEED / YAW_RATE * (1 - np.cos(yaw)), yaw
+
+
+def _scan(k: int, reflectors: np.ndarray, rng: np.random.Generator, res: float, offset: float) -> RadarScan:
+    start = T0 + 0.25 * k
+    times = start + np.arange(N_AZ) * (0.25 / N_AZ)
+    azimuths = np.arange(N_AZ) * (2 * np.pi / N_AZ)
+    power = rng.integers(0, 30, (N_AZ, N_BINS), dtype=np.uint8)
+    x, y, yaw = _pose(times[N_AZ // 2 - 1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    bx = c * (reflectors[:, 0] - x) + s * (reflectors[:, 1] - y)
+    by = -s * (reflectors[:, 0] - x) + c * (reflectors[:, 1] - y)
+    az = np.mod(-np.arctan2(by, bx), 2 * np.pi)  # clockwise from forward
+    rows = np.rint(az / (2 * np.pi) * N_AZ).astype(int) % N_AZ
+    bins = np.rint((np.hypot(bx, by) - offset) / res).astype(int)
+    for r, b in zip(rows, bins):
+        if 2 <= b < N_BINS - 2:
+            power[[(r - 1) % N_AZ, r, (r + 1) % N_AZ], b - 2 : b + 3] = 255
+    return RadarScan(float(times[N_AZ // 2 - 1]), times, azimuths, power, res, offset)
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from fdrio.datasets.constants import BOREAS_OLD
+
+    root = tmp_path_factory.mktemp("seq") / "boreas-test"
+    rng = np.random.default_rng(7)
+    reflectors = rng.uniform(-25, 25, (60, 2))
+    writer = writer_for("boreas", root)
+    for k in range(N_SCANS):
+        writer.write_scan(_scan(k, reflectors, rng, BOREAS_OLD.range_resolution, BOREAS_OLD.range_offset))
+    t = T0 + np.arange(0, 0.25 * N_SCANS, 0.01)
+    noise = rng.normal(0, 0.01, (3, len(t)))
+    writer.write_imu(ImuSeries(t, YAW_RATE + noise[0], noise[1], SPEED * YAW_RATE + noise[2]))
+    poses = np.array([_pose(ti) for ti in t])
+    writer.write_ground_truth(PoseSeries(t, poses[:, 0], poses[:, 1], poses[:, 2]))
+    writer.finish()
+    return root
+
+
+@pytest.fixture(scope="module")
+def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
+    path.write_text(CONFIG_TOML)
+    return path
+
+
+def _raw_messages(mcap: Path, key: str) -> list[m.Message]:
+    with open(mcap, "rb") as f:
+        reader = mcap_reader.make_reader(f, validate_crcs=True)
+        return [m.decode(msg.data) for _, channel, msg in reader.iter_messages(topics=[key])]
+
+
+def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
+    config = load_config(config_path)
+    for key, value in stream.items():
+        setattr(config.stream, key, value)
+    result = launch(sequence, tmp_path / "out", config, config_path=config_path, timeout=120)
+    logs = {n: p.read_text()[-2000:] for n, p in result.logs.items() if p.exists()}
+    assert result.ok, f"{result.failure}\n{logs}"
+    return config, result
+
+
+def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, config_path: Path) -> None:
+    config, result = _launch(sequence, tmp_path, config_path)
+    keys = m.Keys("test")
+    offline = run_offline(open_sequence(sequence), config, workers=1, progress=False)
+    imu = _raw_messages(result.mcap, keys.imu)
+    odom = _raw_messages(result.mcap, keys.odom_radar)
+    poses = _raw_messages(result.mcap, keys.pose)
+    # every sequence number of every stream, once, in order
+    assert [s.seq for s in odom] == list(range(offline.n_scans)) == list(range(N_SCANS))
+    assert [s.seq for s in imu] == list(range(offline.n_imu))
+    assert [p.seq for p in poses] == list(range(offline.n_scans + offline.n_imu))
+    assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == N_SCANS - 1
+    # the same poses: at the scan times, and at every event
+    radar_poses = [p for p in poses if p.source == "radar"]
+    scan = offline.scan_poses
+    np.testing.assert_allclose([p.t for p in radar_poses], scan.t, rtol=0, atol=1e-9)
+    np.testing.assert_allclose([[p.x, p.y, p.yaw] for p in radar_poses], np.c_[scan.x, scan.y, scan.yaw], rtol=0, atol=1e-9)
+    traj = offline.trajectory  # a pose at every event time (an event at an earlier one's time adds none)
+    t = np.array([p.t for p in poses])
+    nearest = np.abs(t[:, None] - traj.t[None, :]).argmin(axis=1)
+    np.testing.assert_allclose(traj.t[nearest], t, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(
+        [[p.x, p.y, p.yaw] for p in poses], np.c_[traj.x, traj.y, traj.yaw][nearest], rtol=0, atol=1e-9
+    )
+    # the lossless run at the fastest rate dropped nothing
+    eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
+    assert eos["replay"] == {"scan": N_SCANS, "imu": offline.n_imu}
+    assert eos["radar_odometry"]["dropped"] == 0 and eos["radar_odometry"]["odom"] == N_SCANS
+    assert eos["fusion"]["forced"] == 0 and eos["fusion"]["late"] == 0
+
+
+def test_live_mode_with_an_overloaded_odometry_drops_counts_and_finishes(
+    sequence: Path, tmp_path: Path, config_path: Path
+) -> None:
+    slow = tmp_path / "slow.toml"
+    slow.write_text(config_path.read_text().replace("[stream]", "[stream]\ndebug_delay_s = 0.4"))
+    config, result = _launch(sequence, tmp_path, slow, mode="live", rate=4.0)
+    keys = m.Keys("test")
+    odom = _raw_messages(result.mcap, keys.odom_radar)
+    eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
+    dropped = eos["radar_odometry"]["dropped"]
+    assert dropped > 0
+    assert len(odom) + dropped == N_SCANS
+    seqs = [o.seq for o in odom]
+    assert seqs == sorted(set(seqs))  # newest scan wins, never out of order
+    assert len(_raw_messages(result.mcap, keys.pose)) > 0
+
+
+@pytest.fixture()
+def hub() -> Iterator[tuple[int, Bus]]:
+    port = free_port()
+    bus = Bus(loopback(port, hub=True), "test", "tester")
+    yield port, bus
+    bus.close(linger=0)
+
+
+def _serve(target, config, port: int) -> tuple[threading.Thread, threading.Event, list[int]]:
+    stop, code = threading.Event(), []
+    thread = threading.Thread(target=lambda: code.append(target(config, loopback(port, hub=False), stop=stop)), daemon=True)
+    thread.start()
+    return thread, stop, code
+
+
+def _eos_of(box, source: str, timeout: float = 30.0) -> m.Eos:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        item = box.get(0.1)
+        if item is not None:
+            message = m.decode(item[1])
+            if isinstance(message, m.Eos) and message.source == source:
+                return message
+    raise AssertionError(f"no end of stream from {source}")
+
+
+def test_fusion_counts_a_malformed_message_and_carries_on(hub, config_path: Path) -> None:
+    port, bus = hub
+    box = bus.inbox(bus.keys.eos, bus.keys.state)
+    thread, stop, code = _serve(fusion.run, load_config(config_path), port)
+    try:
+        bus.wait_for(["fusion"], timeout=30)
+        control = bus.publisher(bus.keys.init, control=True)
+        imu = bus.publisher(bus.keys.imu)
+        eos = bus.publisher(bus.keys.eos, control=True)
+        control.put(m.Init(0, 10.0, 0.0, 0.0, 0.0, "s", "boreas", 0.2384, 0, 2))
+        imu._publisher.put(b"\x93not-a-message")
+        imu.put(m.Imu(0, 10.01, 0.1, 0.0, 0.0, 0))
+        imu.put(m.Imu(1, 10.02, 0.1, 0.0, 0.0, 0))
+        eos.put(m.Eos(0, 0.0, "replay", {"scan": 0, "imu": 2}))
+        eos.put(m.Eos(0, 0.0, "radar_odometry", {"odom": 0}))
+        done = _eos_of(box, "fusion")
+        assert done.counts["rejected"] == 1 and done.counts["state"] == 2
+    finally:
+        stop.set()
+        thread.join(30)
+    assert code == [0]
+
+
+def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config_path: Path) -> None:
+    port, bus = hub
+    box = bus.inbox(bus.keys.eos, bus.keys.odom_radar)
+    config = load_config(config_path)
+    config.stream.workers = 1
+    thread, stop, code = _serve(radar_odometry.run, config, port)
+    try:
+        bus.wait_for(["radar_odometry"], timeout=30)
+        control = bus.publisher(bus.keys.init, control=True)
+        scans = bus.publisher(bus.keys.scan)
+        control.put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, 2, 0))
+        rng = np.random.default_rng(0)
+        for k in range(2):
+            scan = _scan(k, rng.uniform(-20, 20, (30, 2)), rng, 0.0596, -0.31)
+            if k == 1:
+                scans._publisher.put(b"\x81\xa6schema\xa9fdrio.Bad")
+            scans.put(m.Scan(k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times, scan.range_resolution, scan.range_offset))
+        control.put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
+        done = _eos_of(box, "radar_odometry", timeout=60)
+        assert done.counts == {"odom": 2, "dropped": 0, "rejected": 1}
+    finally:
+        stop.set()
+        thread.join(30)
+    assert code == [0]
