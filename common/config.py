@@ -53,6 +53,10 @@ class RadarConfig:
     #: interpolation images above 1 / angular_upsample, which lock the peak to
     #: whole base samples, and its highest ones hold the polar grid's pattern
     rotation_angular_cutoff: float = 1.0
+    #: exponent of the normalisation of the rotation cross-power: 1 = phase
+    #: only (paper), 0 = plain cross-correlation (the strong, scene-made
+    #: spectral lines outweigh the noise-like rest; more robust on real scans)
+    rotation_whitening: float = 1.0
     #: refine the Fourier-Mellin angle: "none" (paper) or "translation_peak"
     #: (search the angle that maximises the translation correlation peak
     #: around the coarse one: the trap fix that uses the whole image)
@@ -206,6 +210,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(
             f"radar.rotation_search_step must be positive and not above rotation_search_span, got {r.rotation_search_step}, {r.rotation_search_span}"
         )
+    if not 0.0 <= r.rotation_whitening <= 1.0:
+        raise ConfigError(f"radar.rotation_whitening must be in [0, 1], got {r.rotation_whitening}")
     if r.near_range_mask < 0 or r.correlation_lowpass < 0 or r.fft_threads < 1:
         raise ConfigError("radar.near_range_mask and radar.correlation_lowpass must be >= 0 and radar.fft_threads >= 1")
     if r.peak_refinement not in ("none", "parabolic"):

@@ -1,0 +1,200 @@
+"""Radar odometry front end: prepared scans, pair registration, velocities.
+
+Why split ``prepare`` from ``register``: everything that depends on one scan
+only (polar -> cartesian, the windowed FFT, the rotation signature) is done
+once per scan, statelessly, so worker processes can do it in parallel and the
+result is reused for both pairs the scan belongs to. ``register`` does what
+needs both scans: the rotation, turning the later image back, and the
+translation correlation(s).
+
+The paper's configuration (the :class:`~fdrio.config.RadarConfig` defaults) is
+reproduced exactly; :func:`refined_radar_config` switches on the fixes for the
+small-angle trap and the sub-pixel refinements measured in the tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import RadarConfig
+from ..datasets.base import RadarScan
+from .phasecorr import Peak, disc_window, hann_window
+from .polar import PolarToCartesian
+from .rotation import RotationEstimator
+from .translation import TranslationEstimator, turn_image
+
+#: width (px) of the raised-cosine edges of the "disc" window and near mask
+WINDOW_TAPER_PX = 16.0
+
+
+@dataclass(frozen=True)
+class PreparedScan:
+    """One scan's reusable work; picklable (made in workers, used elsewhere)."""
+
+    timestamp: float  # RadarScan.timestamp (middle azimuth)
+    end_time: float  # time of the last azimuth: when the sweep is complete
+    source: str
+    image: NDArray[np.float32]  # cartesian power image (no window)
+    spectrum: NDArray[np.complex64]  # rfft2 of the windowed image
+    signature: NDArray[np.complex64]  # rotation signature (see RotationEstimator)
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Motion of the sensor from the earlier scan A to the later B, in A's frame.
+
+    ``quality`` is the height of the translation phase-correlation peak,
+    normalised so that two images equal up to a shift give 1 and unrelated
+    images give about 0 (higher = better); ``rotation_quality`` the same for
+    the Fourier-Mellin angle peak.
+    """
+
+    dx: float  # metres, forward
+    dy: float  # metres, left
+    dyaw: float  # radians, counter-clockwise positive
+    quality: float
+    rotation_quality: float = 0.0
+
+
+@dataclass(frozen=True)
+class RadarMeasurement:
+    """What the Kalman filter consumes: body-frame (FLU) velocities."""
+
+    t: float  # later scan's timestamp
+    t_prev: float  # earlier scan's timestamp
+    vx: float
+    vy: float
+    wz: float
+    quality: float
+    registration: Registration
+    accepted: bool  # False when min_quality rejects it: the filter skips it
+
+
+def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
+    """The paper's configuration with the fixes that make small rotations and
+    sub-pixel shifts measurable on real scans switched on (see the tests and
+    the report for their figures)."""
+    return dataclasses.replace(
+        base or RadarConfig(),
+        window="disc",
+        near_range_mask=10.0,
+        rotation_angular_cutoff=0.1,
+        rotation_whitening=0.0,
+        rotation_refinement="translation_peak",
+        correlation_lowpass=0.15,
+        peak_refinement="parabolic",
+    )
+
+
+def build_window(config: RadarConfig, size: int, resolution: float) -> NDArray[np.float32] | None:
+    """The apodisation window times the near-range mask (None: neither)."""
+    inner = config.near_range_mask / resolution
+    if config.window == "disc":
+        return disc_window(size, inner - WINDOW_TAPER_PX if inner > 0 else -WINDOW_TAPER_PX, size / 2.0 - 1.0, WINDOW_TAPER_PX)
+    mask = disc_window(size, inner - 1.0, 2.0 * size, 1.0) if inner > 0 else None
+    if config.window == "hann":
+        return hann_window(size) if mask is None else hann_window(size) * mask
+    return mask
+
+
+class RadarFrontEnd:
+    """Stateless scan preparation and pair registration for one image geometry."""
+
+    def __init__(self, config: RadarConfig, resolution: float) -> None:
+        if resolution <= 0:
+            raise ValueError(f"cartesian resolution must be positive, got {resolution}")
+        self.config = config
+        self.resolution = resolution
+        size = config.image_size
+        self._to_cartesian = PolarToCartesian(size, resolution)
+        self._translation = TranslationEstimator(
+            size,
+            build_window(config, size, resolution),
+            lowpass=config.correlation_lowpass,
+            peak_refinement=config.peak_refinement,
+            fft_threads=config.fft_threads,
+        )
+        self._rotation = RotationEstimator(
+            size,
+            high_pass=config.high_pass,
+            angular_upsample=config.angular_upsample,
+            angular_cutoff=config.rotation_angular_cutoff,
+            whitening=config.rotation_whitening,
+            peak_refinement=config.peak_refinement,
+            fft_threads=config.fft_threads,
+        )
+
+    def cartesian(self, scan: RadarScan) -> NDArray[np.float32]:
+        """The scan's cartesian image (no window)."""
+        return self._to_cartesian(scan)
+
+    def prepare(self, scan: RadarScan) -> PreparedScan:
+        """Per-scan work: cartesian image, its windowed FFT, rotation signature."""
+        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source)
+
+    def prepare_image(self, image: NDArray[np.float32], timestamp: float, end_time: float, source: str = "") -> PreparedScan:
+        """As :meth:`prepare` for a ready cartesian image (synthetic tests, plots)."""
+        if image.shape != (self.config.image_size, self.config.image_size):
+            raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
+        image = np.ascontiguousarray(image, dtype=np.float32)
+        spectrum = self._translation.spectrum(image)
+        return PreparedScan(timestamp, end_time, source, image, spectrum, self._rotation.signature(spectrum))
+
+    def _peak_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
+        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle), refinement="none").height
+
+    def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> float:
+        """The angle near ``coarse`` whose turned-back later image correlates
+        best with the earlier one: a grid over +-span at ``step``, a finer grid
+        at step / 4 around its best point, then a parabola through the best
+        fine point and its neighbours. (The peak height is not a parabola over
+        a whole coarse step, hence the second grid.)"""
+        step = np.radians(self.config.rotation_search_step)
+        k = int(round(self.config.rotation_search_span / self.config.rotation_search_step))
+        angles = coarse + step * np.arange(-k, k + 1)
+        best = float(angles[int(np.argmax([self._peak_height(earlier, later, a) for a in angles]))])
+        fine = best + step / 4.0 * np.arange(-2, 3)
+        heights = np.array([self._peak_height(earlier, later, a) for a in fine])
+        j = int(np.clip(np.argmax(heights), 1, len(fine) - 2))
+        left, centre, right = heights[j - 1 : j + 2]
+        denom = left - 2.0 * centre + right
+        offset = np.clip(0.5 * (left - right) / denom, -1.0, 1.0) if denom < 0 else 0.0
+        return float(fine[j] + step / 4.0 * offset)
+
+    def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
+        """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""
+        angle, rotation_quality = self._rotation.estimate(earlier.signature, later.signature)
+        if self.config.rotation_refinement == "translation_peak":
+            angle = self._refine_angle(earlier, later, angle)
+        peak: Peak = self._translation.correlate(earlier.spectrum, turn_image(later.image, angle))
+        rows, cols = peak.shift
+        return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality)
+
+
+def measurement(earlier: PreparedScan, later: PreparedScan, registration: Registration, min_quality: float) -> RadarMeasurement:
+    """Velocities of a registration over the time between the two scans."""
+    dt = later.timestamp - earlier.timestamp
+    if dt <= 0:
+        raise ValueError(f"{later.source}: scan time {later.timestamp:.6f} s does not come after {earlier.source} ({earlier.timestamp:.6f} s)")
+    r = registration
+    return RadarMeasurement(later.timestamp, earlier.timestamp, r.dx / dt, r.dy / dt, r.dyaw / dt, r.quality, r, r.quality >= min_quality)
+
+
+class RadarOdometry:
+    """Keeps the previous prepared scan and turns each new one into a measurement."""
+
+    def __init__(self, config: RadarConfig, resolution: float) -> None:
+        self.config = config
+        self.front_end = RadarFrontEnd(config, resolution)
+        self._previous: PreparedScan | None = None
+
+    def push(self, prepared: PreparedScan) -> RadarMeasurement | None:
+        """Register against the previous scan; ``None`` for the first one."""
+        previous, self._previous = self._previous, prepared
+        if previous is None:
+            return None
+        return measurement(previous, prepared, self.front_end.register(previous, prepared), self.config.min_quality)

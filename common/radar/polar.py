@@ -1,0 +1,104 @@
+"""Polar Navtech sweep -> square cartesian grayscale image.
+
+Why this module follows pyboreas' ``radar_polar_to_cartesian`` to the letter:
+the paper feeds the Boreas devkit's 640 px image (0.2384 m/px) into the phase
+correlation, and every sign downstream (which way the scene moves when the car
+drives forward, which way it turns) depends on this convention:
+
+* image row 0 is the far +x (forward) edge, image column 0 the far -y (left)
+  edge: up = forward, right = the radar's right;
+* pixel centres sit at ``(k - (size - 1) / 2) * resolution`` (no pixel on the
+  sensor itself for an even size);
+* the azimuth runs clockwise from "up", as the sensor's encoder does;
+* the range of bin ``i`` is ``i * range_resolution + range_offset`` (the
+  dataset's offset; the devkit samples below the first bin at the first bin);
+* each scan's own azimuths are used (they are not exactly uniform), with the
+  crossover between the last and the first azimuth interpolated.
+
+The geometry that does not change between scans (range and angle of every
+pixel) is computed once; only the azimuth -> row lookup follows the scan, and
+it is cached for scans that share the previous one's azimuths.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..datasets.base import RadarScan
+
+FloatImage = NDArray[np.float32]
+
+
+def pixel_coordinates(size: int, resolution: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Metric (x forward, y right) of every pixel centre of the cartesian image,
+    as pyboreas lays them out; two ``(size, size)`` arrays."""
+    half = (size - 1) / 2.0 * resolution
+    coords = np.linspace(-half, half, size)
+    y_right, x_forward = np.meshgrid(coords, -coords)
+    return x_forward, y_right
+
+
+def azimuth_row_lookup(azimuths: NDArray[np.float64], angles: NDArray[np.float64], source: str = "") -> NDArray[np.float32]:
+    """Fractional row of a crossover-padded polar array for every query angle.
+
+    The padded array is ``[last row, rows 0..M-1, first row]``, so that angles
+    between the last and the first azimuth interpolate across the crossover.
+    ``azimuths`` may start anywhere and wrap through 2 pi once; they must
+    increase (after unwrapping) and span less than a turn.
+    """
+    az = np.unwrap(np.asarray(azimuths, dtype=np.float64))
+    if az.ndim != 1 or az.size < 2:
+        raise ValueError(f"{source}: need at least two azimuths, got shape {np.shape(azimuths)}")
+    if not np.all(np.diff(az) > 0) or az[-1] - az[0] >= 2.0 * np.pi:
+        raise ValueError(f"{source}: azimuths must increase and span less than one turn")
+    padded_az = np.concatenate(([az[-1] - 2.0 * np.pi], az, [az[0] + 2.0 * np.pi]))
+    rel = np.mod(angles - az[0], 2.0 * np.pi) + az[0]
+    # query angles below az[0] were moved up a turn; the ones between
+    # az[-1] and az[0] + 2 pi fall in the crossover interval at the end
+    return np.interp(rel, padded_az, np.arange(padded_az.size, dtype=np.float64)).astype(np.float32)
+
+
+class PolarToCartesian:
+    """Resamples polar scans onto one fixed cartesian grid (bilinear, cv2.remap)."""
+
+    def __init__(self, size: int, resolution: float) -> None:
+        if size < 2 or resolution <= 0:
+            raise ValueError(f"cartesian image needs size >= 2 and a positive resolution, got {size}, {resolution}")
+        self.size = size
+        self.resolution = resolution
+        x, y = pixel_coordinates(size, resolution)
+        self._range = np.hypot(x, y)
+        self._angle = np.mod(np.arctan2(y, x), 2.0 * np.pi)  # clockwise from forward
+        self._u_key: tuple[float, float] | None = None
+        self._u: FloatImage | None = None
+        self._v_key: bytes | None = None
+        self._v: FloatImage | None = None
+
+    def _range_map(self, range_resolution: float, range_offset: float) -> FloatImage:
+        key = (range_resolution, range_offset)
+        if self._u_key != key:
+            u = (self._range - range_offset) / range_resolution
+            self._u = np.maximum(u, 0.0).astype(np.float32)
+            self._u_key = key
+        assert self._u is not None
+        return self._u
+
+    def _azimuth_map(self, azimuths: NDArray[np.float64], source: str) -> FloatImage:
+        key = np.ascontiguousarray(azimuths, dtype=np.float64).tobytes()
+        if self._v_key != key:
+            self._v = azimuth_row_lookup(azimuths, self._angle, source)
+            self._v_key = key
+        assert self._v is not None
+        return self._v
+
+    def __call__(self, scan: RadarScan) -> FloatImage:
+        """The scan's power (0..1) on the cartesian grid; zero beyond the last bin."""
+        if scan.power.ndim != 2 or scan.power.shape[0] != scan.azimuths.shape[0]:
+            raise ValueError(f"{scan.source}: power of shape {scan.power.shape} does not match {scan.azimuths.shape[0]} azimuths")
+        u = self._range_map(scan.range_resolution, scan.range_offset)
+        v = self._azimuth_map(scan.azimuths, scan.source)
+        power = scan.power.astype(np.float32) * np.float32(1.0 / 255.0)
+        padded = np.concatenate((power[-1:], power, power[:1]), axis=0)
+        return cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
