@@ -168,6 +168,8 @@ def _curvature_elements(cfg: RouteConfig, rng: np.random.Generator, ds: float) -
         add(rng.uniform(80.0, 300.0), 0.0)
         if rng.random() < cfg.p_stop:
             stops.append(int(round(total / ds)) - 1)
+    if not stops:  # every drive meets at least one red light
+        stops.append(int(round(total / ds / 2)))
     add(40.0, 0.0)
     return np.concatenate(kappa), stops
 

@@ -86,9 +86,10 @@ class Simulation:
             route = procedural_route(config.route_config, _rng(config.seed, _STREAM_ROUTE), config.start_time)
         else:
             route = route_from_radar_poses(Path(config.route), config.route_config)
+        # the world lines the whole route, so a short run sees the same town as a long one
+        self.world = build_world(route.path(1.0), config.world, _rng(config.seed, _STREAM_WORLD), route.t0, route.duration)
         self.route: Route = route.clipped(config.seconds)
         self.spec = format_spec(format_name, self.route.t0)
-        self.world = build_world(self.route.path(1.0), config.world, _rng(config.seed, _STREAM_WORLD), self.route.t0, self.route.duration)
         g = self.spec.geometry
         self._az_offsets = np.arange(g.n_azimuths) * (g.sweep_period / g.n_azimuths)
         encoder = np.round(np.arange(g.n_azimuths) * NAVTECH_ENCODER_SIZE / g.n_azimuths)

@@ -52,7 +52,13 @@ class Scatterers:
         return Scatterers(*(getattr(self, f)[keep] for f in self.__dataclass_fields__))
 
     @staticmethod
+    def empty() -> "Scatterers":
+        return Scatterers(*(np.zeros(0, np.int64 if f == "surface" else np.float64) for f in Scatterers.__dataclass_fields__))
+
+    @staticmethod
     def concat(parts: list["Scatterers"]) -> "Scatterers":
+        if not parts:
+            return Scatterers.empty()
         return Scatterers(*(np.concatenate([getattr(p, f) for p in parts]) for f in Scatterers.__dataclass_fields__))
 
 
@@ -74,7 +80,13 @@ class Occluders:
         return Occluders(*(getattr(self, f)[keep] for f in self.__dataclass_fields__))
 
     @staticmethod
+    def empty() -> "Occluders":
+        return Occluders(*(np.zeros(0, np.int64 if f == "surface" else np.float64) for f in Occluders.__dataclass_fields__))
+
+    @staticmethod
     def concat(parts: list["Occluders"]) -> "Occluders":
+        if not parts:
+            return Occluders.empty()
         return Occluders(*(np.concatenate([getattr(p, f) for p in parts]) for f in Occluders.__dataclass_fields__))
 
 
@@ -209,9 +221,6 @@ class World:
             py = np.concatenate([by[j] + k * (by[j + 1] - by[j]) for j in range(4)])
             n = px.size
             scat.append(Scatterers(px, py, np.full(n, m.level_db[i]), np.full(n, _ISOTROPIC), np.full(n, sid, np.int64), np.full(n, vx), np.full(n, vy)))
-        if not scat:
-            empty = np.zeros(0)
-            return Scatterers(empty, empty, empty, empty, np.zeros(0, np.int64), empty, empty), Occluders(empty, empty, empty, empty, empty, np.zeros(0, np.int64))
         return Scatterers.concat(scat), Occluders.concat(occ)
 
 
