@@ -318,7 +318,10 @@ class RunLogWriter:
 
     def _write_json(self, topic: str, schema_name: str, message: dict[str, Any], time_ns: int) -> bool:
         schema = _SCHEMA_BYTES[schema_name]
-        data = json.dumps(message, separators=(",", ":")).encode()
+        try:
+            data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+        except ValueError:  # NaN/inf would make invalid JSON that viewers refuse
+            raise ValueError(f"{topic}: a {schema_name} with a non-finite number cannot be logged") from None
         return self._write(topic, schema_name, SchemaEncoding.JSONSchema, schema, MessageEncoding.JSON, data, time_ns)
 
     def _write(

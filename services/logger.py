@@ -61,6 +61,7 @@ class LogRecorder:
         self._held: list[tuple[str, bytes, str]] = []
         self.received = 0
         self.poses = 0
+        self.bad_poses = 0
         self.scans = 0
         self.rejected = 0
         self.previews = 0
@@ -109,8 +110,11 @@ class LogRecorder:
 
     def _route(self, message: Message) -> None:
         if isinstance(message, Pose):
-            self.log.pose(message.t, message.x, message.y, message.yaw)
-            self.poses += 1
+            if math.isfinite(message.x) and math.isfinite(message.y) and math.isfinite(message.yaw):
+                self.log.pose(message.t, message.x, message.y, message.yaw)
+                self.poses += 1
+            else:  # a diverged filter: the raw message shows it, the trajectory channel stays valid JSON
+                self.bad_poses += 1
         elif isinstance(message, Init):
             self._resolution = self._cover(message.resolution)
             self._polar = None
@@ -164,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
                     continue
                 if recorder.record(*item) and end is None:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
-                for name in ("received", "rejected", "poses", "previews", "preview_errors"):
+                for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors"):
                     bus.stats.set(name, getattr(recorder, name))
         finally:
             bus.stats.state = "stopped" if end is None else "done"

@@ -56,14 +56,15 @@ def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_p
     done += [recorder.record(KEYS.pose, m.encode(p)) for p in _poses(20)]
     done += [recorder.record(KEYS.imu, b"\x93not a message")]
     done += [recorder.record(KEYS.pose, m.encode(m.Pose(99, float("nan"), 0.0, 0.0, 0.0, "imu")))]
+    done += [recorder.record(KEYS.pose, m.encode(m.Pose(98, T0 + 0.5, float("nan"), 0.0, 0.0, "imu")))]
     done += [recorder.record(KEYS.eos, m.encode(m.Eos(0, time.time(), "radar_odometry", {"odom": 12})))]
     assert not any(done)
     assert recorder.record(KEYS.eos, m.encode(m.Eos(1, time.time(), "fusion", {"pose": 20})))
     recorder.close()
 
-    assert recorder.rejected == 2 and recorder.previews == 3  # scans 0, 5, 10
+    assert recorder.rejected == 2 and recorder.bad_poses == 1 and recorder.previews == 3  # scans 0, 5, 10
     assert _topics(path) == {
-        KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 21, KEYS.imu: 1, KEYS.eos: 2,
+        KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 22, KEYS.imu: 1, KEYS.eos: 2,
         POSE_TOPIC: 20, TF_TOPIC: 20, PREVIEW_TOPIC: 3,
     }
     raw = {msg.topic: msg for msg in RunLogReader(path).messages([KEYS.scan, KEYS.imu, KEYS.status("replay")])}

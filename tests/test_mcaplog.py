@@ -286,6 +286,15 @@ def test_not_an_mcap_file_is_an_error_naming_it(tmp_path: Path) -> None:
         read_poses(tmp_path / "missing.mcap")
 
 
+def test_a_non_finite_pose_is_refused_so_the_json_stays_valid(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunLogWriter(path) as log:
+        with pytest.raises(ValueError, match="/fdrio/pose.*non-finite"):
+            log.pose(T0, float("nan"), 0.0, 0.0)
+        log.pose(T0 + 1, 1.0, 2.0, 0.5)
+    np.testing.assert_array_equal(read_poses(path).x, [1.0])
+
+
 def test_a_log_without_poses_is_an_error(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     with RunLogWriter(path) as log:
