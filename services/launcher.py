@@ -27,8 +27,10 @@ from fdrio.messages import MessageError, Status, decode
 #: start order: consumers first (the replay waits for their liveliness anyway)
 ORDER = ("logger", "fusion", "radar_odometry", "replay")
 
-#: seconds a service gets to exit by itself after the run, then after SIGINT, then after SIGTERM
-GRACE_S = (10.0, 5.0, 5.0)
+#: seconds a service gets to exit by itself after a complete run
+SELF_EXIT_S = 10.0
+#: seconds it then gets after SIGINT, and after SIGTERM, before SIGKILL
+SIGNAL_GRACE_S = (5.0, 5.0)
 
 
 @dataclass
@@ -59,9 +61,9 @@ def _command(name: str, config_path: Path | None, config: FdrioConfig, bus_args:
     return args
 
 
-def _stop(processes: dict[str, subprocess.Popen]) -> None:
+def _stop(processes: dict[str, subprocess.Popen], self_exit_s: float) -> None:
     """Wait for each process to end by itself, then SIGINT, SIGTERM, SIGKILL."""
-    for sig, grace in zip((None, signal.SIGINT, signal.SIGTERM), GRACE_S):
+    for sig, grace in zip((None, signal.SIGINT, signal.SIGTERM), (self_exit_s, *SIGNAL_GRACE_S)):
         running = [p for p in processes.values() if p.poll() is None]
         if not running:
             return
@@ -130,7 +132,7 @@ def launch(
             else:
                 time.sleep(0.1)
     finally:
-        _stop(processes)
+        _stop(processes, SELF_EXIT_S if not result.failure else 0.0)
         hub.close(linger=0)
     result.exit_codes = {name: p.returncode for name, p in processes.items()}
     if not result.failure and not result.ok:

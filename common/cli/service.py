@@ -34,9 +34,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             sub.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed")
             sub.add_argument("--wait-for", default=None, help="comma-separated services to wait for (default: radar_odometry,fusion,logger)")
         sub.set_defaults(func=run)
-    # "+" as its only option prefix: every "--option" goes through to the logger's own parser
-    logger = names.add_parser("logger", help="the MCAP logger (its own options: fdrio service logger --help)", add_help=False, prefix_chars="+")
-    logger.add_argument("logger_args", nargs=argparse.REMAINDER)
+    from ..services.logger import add_arguments as add_logger_arguments
+
+    logger = names.add_parser("logger", help="the MCAP logger")
+    add_logger_arguments(logger)
     logger.set_defaults(func=run)
 
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if args.service == "logger":
         from ..services import logger
 
-        return logger.main(args.logger_args)
+        return logger.run(args)
     config = with_stream_overrides(load_config(args.config), vehicle=args.vehicle, mode=args.mode, rate=getattr(args, "rate", None))
     settings = settings_from_args(args)
     if args.service == "replay":

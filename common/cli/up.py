@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..config import load_config
 from .service import with_stream_overrides
 
@@ -38,6 +40,7 @@ def _default_sequence() -> Path:
 def _print_metrics(mcap: Path, sequence: Path) -> None:
     from ..datasets.registry import open_sequence
     from ..evaluation.kitti import EvaluationError, evaluate_trajectory
+    from ..geometry import interpolate_poses
     from ..mcaplog import read_poses
 
     poses = read_poses(mcap)
@@ -46,6 +49,8 @@ def _print_metrics(mcap: Path, sequence: Path) -> None:
     if gt is None:
         print("no ground truth: no metrics")
         return
+    x, y, _ = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, poses.t[-1:])
+    print(f"end-point error: {float(np.hypot(poses.x[-1] - x[0], poses.y[-1] - y[0])):.2f} m")
     try:
         metrics = evaluate_trajectory(gt, poses, name=sequence.name)
     except EvaluationError as err:
