@@ -165,12 +165,23 @@ class RadarFrontEnd:
         offset = np.clip(0.5 * (left - right) / denom, -1.0, 1.0) if denom < 0 else 0.0
         return float(fine[j] + step / 4.0 * offset)
 
-    def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
-        """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""
-        angle, rotation_quality = self._rotation.estimate(earlier.signature, later.signature)
+    def rotation(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float]:
+        """The rotation step: (angle in radians, CCW positive; Fourier-Mellin
+        peak height), refined by the angle search when configured."""
+        angle, quality = self._rotation.estimate(earlier.signature, later.signature)
         if self.config.rotation_refinement == "translation_peak":
             angle = self._refine_angle(earlier, later, angle)
-        peak: Peak = self._translation.correlate(earlier.spectrum, turn_image(later.image, angle))
+        return angle, quality
+
+    def translation(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> Peak:
+        """The translation step: the later image turned back by ``angle`` and
+        phase correlated; shift (rows, columns) in pixels and peak height."""
+        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle))
+
+    def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
+        """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""
+        angle, rotation_quality = self.rotation(earlier, later)
+        peak = self.translation(earlier, later, angle)
         rows, cols = peak.shift
         return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality)
 
