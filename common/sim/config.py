@@ -51,7 +51,7 @@ class WorldConfig:
     #: facade distance from the route centre line, metres (min, max)
     facade_offset: tuple[float, float] = (6.0, 14.0)
     #: facade echo at 10 m and normal incidence, dB (sensor output units)
-    facade_db: float = 80.0
+    facade_db: float = 70.0
     #: fraction of power a facade lets through (glass, gaps)
     facade_transmission: float = 0.05
     #: fence echo at 10 m, dB, and the fraction it lets through
@@ -70,9 +70,9 @@ class WorldConfig:
     #: vegetation lets this fraction through
     vegetation_transmission: float = 0.5
     #: ground clutter: scatterers per m^2 within ``clutter_width`` of the road, echo at 10 m
-    clutter_density: float = 0.2
-    clutter_width: float = 45.0
-    clutter_db: float = 42.0
+    clutter_density: float = 0.3
+    clutter_width: float = 60.0
+    clutter_db: float = 40.0
     #: moving vehicles per km of route and their speed range, m/s
     movers_per_km: float = 12.0
     mover_speed: tuple[float, float] = (4.0, 15.0)
@@ -87,17 +87,17 @@ class RenderConfig:
     #: one-way -3 dB beam width, degrees (the two-way pattern is its square)
     beam_width_deg: float = 1.8
     #: side-lobe level relative to the main lobe, dB, and its angular extent, degrees
-    side_lobe_db: float = -24.0
-    side_lobe_extent_deg: float = 6.0
+    side_lobe_db: float = -32.0
+    side_lobe_extent_deg: float = 4.0
     #: range spread of one echo (Gaussian sigma), metres
-    range_spread_m: float = 0.3
+    range_spread_m: float = 0.2
     #: range side lobes of the FFT response: level relative to the peak, dB, and extent, metres
     range_side_lobe_db: float = -48.0
     range_side_lobe_extent_m: float = 3.0
     #: speckle: log-normal spread of an echo's strength from scan to scan, dB
     speckle_db: float = 5.0
     #: receiver gain added to every echo, dB (sets the overall brightness)
-    gain_db: float = 8.0
+    gain_db: float = 11.0
     #: echo loss per decade of range, dB (30: between point target 40 and surface 20)
     range_loss_db: float = 22.0
     #: extra two-way atmospheric / foliage attenuation, dB per metre
@@ -108,9 +108,10 @@ class RenderConfig:
     #: range over which the near-sensor noise decays, metres
     noise_near_range: float = 40.0
     #: facade echo falls as |cos(incidence)| ** this (specular walls are dim at grazing angles)
-    incidence_exponent: float = 2.0
-    #: receiver saturation: output never exceeds this, dB (sensor units)
-    saturation_db: float = 125.0
+    incidence_exponent: float = 3.0
+    #: receiver saturation: levels above the knee are compressed towards the ceiling, dB (sensor units)
+    saturation_knee_db: float = 100.0
+    saturation_db: float = 140.0
     #: antenna-feed leakage at the first metres of range, dB, and its extent, metres
     leakage_db: float = 42.0
     leakage_range: float = 1.2

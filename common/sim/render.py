@@ -19,7 +19,7 @@ scan matcher must survive):
   ``beta * closing speed`` (Burnett et al., RA-L 2021, where the correction
   adds ``beta * v . u`` back along the ray);
 * range loss, attenuation, multipath ghosts, a noise floor that rises near the
-  sensor, feed leakage in the first bins, receiver saturation, and the
+  sensor, feed leakage in the first bins, soft receiver saturation, and the
   Navtech's output: ``round(20 log10(A))`` of an integer amplitude, which
   gives real scans their comb of levels 0, 6, 10, 12, 14, ...
 """
@@ -195,11 +195,18 @@ def render_scan(
     re[:, :n_leak] += leak[None, :n_leak] * np.exp(rng.normal(0.0, 0.35, (n_az, n_leak))).astype(np.float32)
     re += rng.standard_normal((n_az, n_bins), dtype=np.float32) * sigma[None, :]
     im += rng.standard_normal((n_az, n_bins), dtype=np.float32) * sigma[None, :]
-    amplitude = np.floor(np.hypot(re, im))
-    with np.errstate(divide="ignore"):
-        out = np.round(20.0 * np.log10(amplitude))
-    out = np.clip(np.nan_to_num(out, neginf=0.0), 0.0, min(cfg.saturation_db, 255.0))
-    return out.astype(np.uint8)
+    # amplitudes below 1 read as level 0 like amplitude 1 (20 log10 1 = 0)
+    amplitude = np.maximum(np.floor(np.hypot(re, im)), np.float32(1.0))
+    return np.round(_saturate(np.float32(20.0) * np.log10(amplitude), cfg)).astype(np.uint8)
+
+
+def _saturate(level: NDArray[np.float32], cfg: RenderConfig) -> NDArray[np.float32]:
+    """Soft receiver saturation: linear below the knee, then compressed so that
+    the output approaches (never reaches) the ceiling, as real scans' level
+    histograms fade out instead of piling up at a clip value."""
+    knee, ceiling = np.float32(cfg.saturation_knee_db), np.float32(min(cfg.saturation_db, 255.0))
+    over = np.maximum(level - knee, np.float32(0.0))
+    return np.where(level > knee, knee + over / (np.float32(1.0) + over / (ceiling - knee)), level)
 
 
 def _deposit(frac_az: FloatArray, bin_pos: FloatArray, level_db: FloatArray, n_az: int, n_bins: int, rng: np.random.Generator) -> NDArray[np.complex64]:

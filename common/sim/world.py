@@ -131,8 +131,8 @@ class _Builder:
         normal = np.arctan2(np.diff(y), np.diff(x))[seg] + np.pi / 2
         level = level_db + self.rng.normal(0.0, texture_db, s.size)
         # window frames, drain pipes, fence posts: a few much stronger points
-        strong = self.rng.random(s.size) < 0.04
-        level[strong] += self.rng.uniform(8.0, 26.0, strong.sum())
+        strong = self.rng.random(s.size) < 0.08
+        level[strong] += self.rng.uniform(10.0, 30.0, strong.sum())
         normal[strong] = _ISOTROPIC
         self.points(px, py, level, normal, sid)
 
