@@ -81,6 +81,8 @@ MOTIONS = [  # (dx m, dy m, dyaw deg): pure small turns, pure shifts, both
     (1.234, -0.567, 0.0),
     (2.3, 0.1, 0.4),
     (-1.1, 0.3, -0.7),
+    (4.0, 0.3, 12.0),  # a sharp turn over two scans (skip = 2)
+    (0.0, 0.0, -20.0),
 ]
 
 
