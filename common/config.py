@@ -16,6 +16,7 @@ Example ``fdrio.toml``::
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 from dataclasses import dataclass, field
@@ -165,9 +166,10 @@ def _apply(section: Any, values: dict[str, Any], where: str) -> None:
         setattr(section, key, value)
 
 
-def config_from_dict(data: dict[str, Any], where: str = "config") -> FdrioConfig:
-    """Build a configuration from nested dicts (a parsed TOML file)."""
-    config = FdrioConfig()
+def config_from_dict(data: dict[str, Any], where: str = "config", base: FdrioConfig | None = None) -> FdrioConfig:
+    """Build a configuration from nested dicts (a parsed TOML file) over
+    ``base`` (default: the paper's configuration)."""
+    config = copy.deepcopy(base) if base is not None else FdrioConfig()
     sections = {f.name for f in dataclasses.fields(config)}
     for name, values in data.items():
         if name not in sections:
@@ -179,10 +181,11 @@ def config_from_dict(data: dict[str, Any], where: str = "config") -> FdrioConfig
     return config
 
 
-def load_config(path: str | Path | None) -> FdrioConfig:
-    """Read a TOML configuration file; ``None`` gives the paper's defaults."""
+def load_config(path: str | Path | None, base: FdrioConfig | None = None) -> FdrioConfig:
+    """Read a TOML configuration file over ``base`` (default: the paper's
+    configuration); ``None`` gives ``base`` itself."""
     if path is None:
-        return FdrioConfig()
+        return copy.deepcopy(base) if base is not None else FdrioConfig()
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -190,7 +193,7 @@ def load_config(path: str | Path | None) -> FdrioConfig:
         raise ConfigError(f"{path}: configuration file not found") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    return config_from_dict(data, str(path))
+    return config_from_dict(data, str(path), base)
 
 
 def validate(config: FdrioConfig) -> None:

@@ -1,0 +1,125 @@
+"""Everything ``fdrio run`` leaves in its output folder, from one :class:`RunResult`.
+
+Why one function: the offline runner, the demo and the ablation all write the
+same files with the same names (other tools rely on them: ``fdrio evaluate``
+reads ``poses_tum.txt``, the Boreas benchmark wants ``<sequence>.txt``).
+
+Files: ``poses_tum.txt`` (a pose at every fused event, IMU rate: the same
+poses the MCAP log's pose channel carries), ``poses_kitti.txt`` with
+``times.txt`` (one pose per radar scan), ``<sequence>.txt`` (Boreas input
+only: the Boreas odometry-benchmark file, one row per ``radar_poses.csv``
+row), ``metrics.json`` and the plots.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..datasets.base import PoseSeries
+from ..pipeline.offline import RunResult
+from ..radar.odometry import PreparedScan, Registration
+from ..radar.translation import turn_image
+from .formats import write_boreas, write_kitti, write_tum
+from .kitti import EvaluationError, Metrics, anchor_to_ground_truth, evaluate_trajectory, match_to_ground_truth
+
+
+def aligned_later_image(later: PreparedScan, registration: Registration, resolution: float) -> NDArray[np.float32]:
+    """The later scan's image moved into the earlier scan's frame by the
+    estimated motion (turned back, then shifted back): for the registration
+    figure, where a good estimate makes the two images coincide."""
+    turned = turn_image(later.image, registration.dyaw)
+    shift = np.float32([[1, 0, -registration.dy / resolution], [0, 1, -registration.dx / resolution]])
+    size = turned.shape[0]
+    return cv2.warpAffine(turned, shift, (size, size), flags=cv2.INTER_LINEAR, borderValue=0.0)
+
+
+def run_metrics(result: RunResult, step: int) -> tuple[dict[str, Any], Metrics | None]:
+    """``metrics.json``'s content (drift when there is ground truth, counts and
+    timings always) and the drift metrics themselves."""
+    times = result.times
+    doc: dict[str, Any] = {
+        "sequence": result.sequence,
+        "format": result.format_name,
+        "scans": result.n_scans,
+        "imu_samples": result.n_imu,
+        "radar_hz": result.radar_hz,
+        "ms_per_scan": {
+            "load_and_prepare": 1e3 * times.load_and_prepare / max(result.n_scans, 1),
+            "register": 1e3 * times.register / max(result.n_scans - 1, 1),
+            "wall": 1e3 * times.wall / max(result.n_scans, 1),
+        },
+        "ms_per_imu_sample": 1e3 * times.fusion / max(result.n_imu + result.n_scans, 1),
+        "skipped_inputs": result.report.problems,
+    }
+    metrics = None
+    if result.ground_truth is not None and len(result.ground_truth) >= 2:
+        try:
+            metrics = evaluate_trajectory(result.ground_truth, result.trajectory, step=step, name=result.sequence)
+        except EvaluationError as err:
+            doc["evaluation_error"] = str(err)
+    if metrics is not None:
+        doc = {
+            "translation_error_percent": metrics.translation_error_percent,
+            "rotation_error_deg_per_100m": metrics.rotation_error_deg_per_100m,
+            **doc,
+            "kitti": metrics.to_dict(),
+        }
+    return doc, metrics
+
+
+def write_run_outputs(
+    result: RunResult,
+    out_dir: Path,
+    *,
+    step: int,
+    resolution: float,
+    config: dict[str, Any],
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Write the run's trajectory files, metrics and plots; returns the metrics document."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_tum(out_dir / "poses_tum.txt", result.trajectory)
+    write_kitti(out_dir / "poses_kitti.txt", result.scan_poses)
+    np.savetxt(out_dir / "times.txt", result.scan_poses.t, fmt="%.6f")
+    gt = result.ground_truth
+    if result.format_name == "boreas" and gt is not None and len(gt.stamps) == len(gt):
+        at_gt, _ = match_to_ground_truth(gt, result.trajectory)
+        write_boreas(out_dir / f"{result.sequence}.txt", _with_stamps(at_gt, gt.stamps))
+    doc, metrics = run_metrics(result, step)
+    doc["config"] = config
+    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    if plots:
+        _write_plots(result, out_dir, metrics, resolution)
+    return doc
+
+
+def _with_stamps(poses: PoseSeries, stamps: NDArray[np.int64]) -> PoseSeries:
+    return PoseSeries(poses.t, poses.x, poses.y, poses.yaw, stamps)
+
+
+def _write_plots(result: RunResult, out_dir: Path, metrics: Metrics | None, resolution: float) -> None:
+    from . import plots  # lazily: matplotlib only when plots are written
+
+    gt = result.ground_truth
+    est = anchor_to_ground_truth(gt, result.trajectory) if gt is not None and len(gt) >= 2 else result.trajectory
+    plots.plot_trajectory(est, out_dir / "trajectory.png", gt=gt, title=result.sequence)
+    if metrics is not None:
+        plots.plot_segment_errors(metrics, out_dir / "errors.png")
+    if result.prepared_pair is not None:
+        earlier, later = result.prepared_pair
+        registration = next((m.registration for m in result.measurements if m.t == later.timestamp), None)
+        if registration is not None:
+            plots.plot_registration(
+                earlier.image,
+                later.image,
+                aligned_later_image(later, registration, resolution),
+                out_dir / "registration.png",
+                title=f"{result.sequence}: dx {registration.dx:.2f} m, dy {registration.dy:.2f} m, "
+                f"dyaw {np.degrees(registration.dyaw):.2f} deg",
+            )
