@@ -62,8 +62,9 @@ class EventOrder:
             return self._radar_mark >= message.radar_before - 1
         return self._imu_mark >= message.imu_before - 1
 
-    def ready(self, flush: bool = False) -> list[Imu | OdomRadar]:
-        """Items that may be applied now, in order (``flush``: all of them)."""
+    def ready(self, flush: bool = False) -> list[tuple[Imu | OdomRadar, float]]:
+        """Items that may be applied now, in order (``flush``: all of them),
+        each with the seconds it was held."""
         out = []
         now = time.monotonic()
         while self._held:
@@ -72,7 +73,8 @@ class EventOrder:
                 if self.hold_s is None or now - head.arrived < self.hold_s:
                     break
                 self.forced += 1
-            out.append(heapq.heappop(self._held).message)
+            heapq.heappop(self._held)
+            out.append((head.message, now - head.arrived))
         return out
 
     def __len__(self) -> int:
@@ -142,7 +144,8 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
                 order.add(held)
             early.clear()
             done = {"replay", "radar_odometry"} <= ended
-            for message in order.ready(flush=done):
+            for message, held_s in order.ready(flush=done):
+                bus.stats.latency(held_s)
                 if message.t < last_t:  # live mode: came after a later event went on without it
                     bus.stats.add("late")
                     continue
@@ -153,8 +156,10 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
                     out.put(fusion.on_radar(message.t, measurement_from(message)))
             bus.stats.set("out", out.pose.sent)
             bus.stats.set("forced", order.forced)
-        eos_pub.put(Eos(0, time.time(), "fusion", {"state": out.state.sent, "pose": out.pose.sent, "forced": order.forced, "rejected": bus.stats.counts.get("rejected", 0), "late": bus.stats.counts.get("late", 0)}))
         interrupted = stop.is_set()
+        counts = {"state": out.state.sent, "pose": out.pose.sent, "forced": order.forced}
+        counts.update({name: bus.stats.counts.get(name, 0) for name in ("rejected", "late")})
+        eos_pub.put(Eos(0, time.time(), "fusion", counts))
         bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()

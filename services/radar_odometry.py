@@ -90,8 +90,8 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
         bus.start_status()
         loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
         loop.serve(control, scans, stop)
-        eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
         interrupted = stop.is_set()
+        eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
         bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()

@@ -116,9 +116,9 @@ def run(
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
+        interrupted = stop.is_set()
         bus.stats.set("rejected", credit.rejected)
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent}))
-        interrupted = stop.is_set()
         bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()

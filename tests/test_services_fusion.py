@@ -36,10 +36,10 @@ def test_lossless_restores_the_merged_order_whatever_the_radar_latency() -> None
         order.add(sample)
         if i % 5 == 4 and radar:
             order.add(radar.pop(0))
-        applied += order.ready()
+        applied += [msg for msg, _ in order.ready()]
     for output in radar:
         order.add(output)
-        applied += order.ready()
+        applied += [msg for msg, _ in order.ready()]
     assert applied == events
     assert len(order) == 0 and order.forced == 0
 
@@ -50,7 +50,7 @@ def test_an_imu_sample_waits_for_the_scan_before_it() -> None:
     assert order.ready() == []
     scan0 = OdomRadar(0, 0.5, "none", 0)
     order.add(scan0)
-    assert [type(m) for m in order.ready()] == [OdomRadar, Imu]
+    assert [type(msg) for msg, _ in order.ready()] == [OdomRadar, Imu]
 
 
 def test_live_mode_lost_scan_is_resolved_by_the_next_one() -> None:
@@ -59,7 +59,7 @@ def test_live_mode_lost_scan_is_resolved_by_the_next_one() -> None:
     order.add(Imu(1, 2.0, 0.0, 0.0, 0.0, 2))  # after scan 1
     assert order.ready() == []
     order.add(OdomRadar(1, 1.5, "none", 1))   # scan 1 arrives: scan 0 will never come
-    assert [m.t for m in order.ready()] == [1.0, 1.5, 2.0]
+    assert [msg.t for msg, _ in order.ready()] == [1.0, 1.5, 2.0]
 
 
 def test_live_mode_goes_on_without_an_item_held_too_long() -> None:
@@ -67,14 +67,15 @@ def test_live_mode_goes_on_without_an_item_held_too_long() -> None:
     order.add(Imu(0, 1.0, 0.0, 0.0, 0.0, 1))
     assert order.ready() == []
     time.sleep(0.06)
-    assert len(order.ready()) == 1 and order.forced == 1
+    released = order.ready()
+    assert len(released) == 1 and released[0][1] >= 0.05 and order.forced == 1
 
 
 def test_flush_releases_everything_in_order() -> None:
     order = EventOrder(hold_s=None)
     order.add(Imu(3, 4.0, 0.0, 0.0, 0.0, 2))
     order.add(Imu(2, 3.0, 0.0, 0.0, 0.0, 2))
-    assert [m.seq for m in order.ready(flush=True)] == [2, 3]
+    assert [msg.seq for msg, _ in order.ready(flush=True)] == [2, 3]
 
 
 def test_a_measurement_message_rebuilds_the_radar_measurement() -> None:

@@ -22,6 +22,8 @@ from fdrio.config import load_config
 from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
 from fdrio.datasets.registry import open_sequence, writer_for
 from fdrio.pipeline import run_offline
+from fdrio.cli.service import SERVICES
+from fdrio.mcaplog import read_poses
 from fdrio.services import fusion, radar_odometry
 from fdrio.services.launcher import launch
 
@@ -90,10 +92,10 @@ def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _raw_messages(mcap: Path, key: str) -> list[m.Message]:
+def _raw_messages(mcap: Path, *keys: str) -> list[m.Message]:
     with open(mcap, "rb") as f:
         reader = mcap_reader.make_reader(f, validate_crcs=True)
-        return [m.decode(msg.data) for _, channel, msg in reader.iter_messages(topics=[key])]
+        return [m.decode(msg.data) for _, channel, msg in reader.iter_messages(topics=list(keys))]
 
 
 def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
@@ -130,6 +132,14 @@ def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, con
     np.testing.assert_allclose(
         [[p.x, p.y, p.yaw] for p in poses], np.c_[traj.x, traj.y, traj.yaw][nearest], rtol=0, atol=1e-9
     )
+    # the Foxglove pose channel carries the same poses
+    logged = read_poses(result.mcap)
+    np.testing.assert_allclose(np.c_[logged.x, logged.y, logged.yaw], [[p.x, p.y, p.yaw] for p in poses], rtol=0, atol=1e-9)
+    # every service reported its status; those upstream of the logger's end ended done
+    status = {s.service: s for s in _raw_messages(result.mcap, *(keys.status(n) for n in SERVICES))}
+    assert set(status) == set(SERVICES)
+    assert {n: status[n].state for n in ("replay", "radar_odometry", "fusion")} == dict.fromkeys(("replay", "radar_odometry", "fusion"), "done")
+    assert status["radar_odometry"].counts["out"] == N_SCANS
     # the lossless run at the fastest rate dropped nothing
     eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
     assert eos["replay"] == {"scan": N_SCANS, "imu": offline.n_imu}
