@@ -71,7 +71,9 @@ class RadarConfig:
     correlation_lowpass: float = 0.0
     #: threads per FFT (1: parallelism comes from worker processes)
     fft_threads: int = 1
-    #: sub-pixel peak refinement: "none" (paper, integer argmax) or "parabolic"
+    #: sub-pixel peak refinement: "none" (paper, integer argmax), "parabolic",
+    #: or "gaussian" (a parabola through the log of the three samples: exact
+    #: for the Gaussian peak that ``correlation_lowpass`` makes)
     peak_refinement: str = "none"
     #: reject a registration whose peak quality is below this (0 = never, paper)
     min_quality: float = 0.0
@@ -217,8 +219,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.rotation_whitening must be in [0, 1], got {r.rotation_whitening}")
     if r.near_range_mask < 0 or r.correlation_lowpass < 0 or r.fft_threads < 1:
         raise ConfigError("radar.near_range_mask and radar.correlation_lowpass must be >= 0 and radar.fft_threads >= 1")
-    if r.peak_refinement not in ("none", "parabolic"):
-        raise ConfigError(f"radar.peak_refinement must be 'none' or 'parabolic', got {r.peak_refinement!r}")
+    if r.peak_refinement not in ("none", "parabolic", "gaussian"):
+        raise ConfigError(f"radar.peak_refinement must be 'none', 'parabolic' or 'gaussian', got {r.peak_refinement!r}")
     if r.skip < 1:
         raise ConfigError(f"radar.skip must be >= 1, got {r.skip}")
     if r.resolution is not None and r.resolution <= 0:

@@ -48,16 +48,17 @@ def test_weighted_cross_power_keeps_a_perfect_peak_at_one():
     assert find_peak(surface).height / spectrum_weight_norm(weight, 64) == pytest.approx(1.0, abs=1e-3)
 
 
-def test_parabolic_refinement_finds_a_sub_sample_peak():
+def test_peak_refinement_finds_a_sub_sample_peak():
     n = np.arange(64)
     true = 20.3
     line = np.exp(-0.5 * ((n - true) / 1.5) ** 2)
     assert find_peak(line).shift[0] == 20.0
     assert find_peak(line, "parabolic").shift[0] == pytest.approx(true, abs=0.05)
+    assert find_peak(line, "gaussian").shift[0] == pytest.approx(true, abs=1e-6)  # exact for a Gaussian
     wrapped = np.roll(line, -30)  # peak at -9.7 after wrapping
     assert find_peak(wrapped, "parabolic").shift[0] == pytest.approx(true - 30, abs=0.05)
     with pytest.raises(ValueError, match="unknown peak refinement"):
-        find_peak(line, "gaussian")
+        find_peak(line, "sinc")
 
 
 def test_reddy_chatterji_filter_is_zero_at_dc_and_largest_at_the_corner():

@@ -86,7 +86,7 @@ def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
         rotation_whitening=0.0,
         rotation_refinement="translation_peak",
         correlation_lowpass=0.15,
-        peak_refinement="parabolic",
+        peak_refinement="gaussian",
     )
 
 

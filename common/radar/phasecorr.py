@@ -70,26 +70,38 @@ def _parabolic_offset(left: float, centre: float, right: float) -> float:
     return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
 
 
+def _gaussian_offset(left: float, centre: float, right: float) -> float:
+    """Vertex of the parabola through the logs of three samples (exact for a
+    Gaussian peak); falls back to the plain parabola when a sample is not
+    positive."""
+    if min(left, centre, right) <= 0.0:
+        return _parabolic_offset(left, centre, right)
+    return _parabolic_offset(float(np.log(left)), float(np.log(centre)), float(np.log(right)))
+
+
+_REFINERS = {"parabolic": _parabolic_offset, "gaussian": _gaussian_offset}
+
+
 def find_peak(surface: FloatArray, refinement: str = "none") -> Peak:
     """Highest sample of a circular correlation surface (1-D or 2-D).
 
-    ``refinement="parabolic"`` fits a parabola through the peak and its two
+    ``refinement`` ("parabolic" or "gaussian") fits the peak and its two
     neighbours along each axis (circularly), independently per axis.
     """
+    if refinement != "none" and refinement not in _REFINERS:
+        raise ValueError(f"unknown peak refinement {refinement!r} (known: none, {', '.join(_REFINERS)})")
     index = np.unravel_index(int(np.argmax(surface)), surface.shape)
     height = float(surface[index])
     shift = []
     for axis, i in enumerate(index):
         n = surface.shape[axis]
         offset = 0.0
-        if refinement == "parabolic":
+        if refinement != "none":
             lo = list(index)
             hi = list(index)
             lo[axis] = (i - 1) % n
             hi[axis] = (i + 1) % n
-            offset = _parabolic_offset(float(surface[tuple(lo)]), height, float(surface[tuple(hi)]))
-        elif refinement != "none":
-            raise ValueError(f"unknown peak refinement {refinement!r} (known: none, parabolic)")
+            offset = _REFINERS[refinement](float(surface[tuple(lo)]), height, float(surface[tuple(hi)]))
         s = i + offset
         if s > n / 2.0:
             s -= n
