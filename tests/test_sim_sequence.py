@@ -90,3 +90,12 @@ def test_compare_scans_writes_the_figure(tmp_path: Path, oxford_tiny: Path) -> N
     png = sorted((oxford_tiny / "radar").glob("*.png"))[0]
     assert main(["compare-scans", "--oxford", str(png), "--out", str(out)]) == 0
     assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 50_000
+
+
+def test_a_drive_along_a_real_trajectory_keeps_its_name_and_firmware(boreas_gt: Path) -> None:
+    config = dataclasses.replace(SHORT, route=str(boreas_gt / "applanix" / "radar_poses.csv"), seconds=1.0)
+    sim = Simulation(config, "boreas")
+    assert sim.name == "boreas-2021-08-05-13-34"
+    assert sim.spec.geometry.n_bins == 3360  # before the 2021-09-21 firmware switch
+    assert sim.n_scans == 4
+    assert sim.scan(0).power.shape == (400, 3360)

@@ -16,8 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Simulate a drive (spinning radar scans, IMU, ground truth) and write it as the dataset ships it. "
             "OUT is the sequence folder when its name already names one (boreas-YYYY-MM-DD-HH-MM, or e.g. KAIST01 "
-            "for MulRan); otherwise the sequence is created inside OUT under that default name (Boreas: the start "
-            "time, MulRan: SimNN with NN the seed). The same seed gives the same bytes."
+            "for MulRan); otherwise the sequence is created inside OUT under that default name (Boreas: the name of "
+            "the --trajectory sequence, else the start time; MulRan: SimNN with NN the seed). The same seed gives "
+            "the same bytes."
         ),
     )
     sim.add_argument("--format", choices=("boreas", "mulran"), required=True, help="dataset layout to write")

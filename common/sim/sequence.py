@@ -90,6 +90,13 @@ class Simulation:
         self.world = build_world(route.path(1.0), config.world, _rng(config.seed, _STREAM_WORLD), route.t0, route.duration)
         self.route: Route = route.clipped(config.seconds)
         self.spec = format_spec(format_name, self.route.t0)
+        self.name = sequence_name(self.spec, self.route.t0, config.seed)
+        if config.route != "procedural":
+            # a drive along a real sequence keeps that sequence's name (Boreas names are local time)
+            source = Path(config.route)
+            source = source.parent.parent if source.suffix == ".csv" else source
+            if re.fullmatch(self.spec.name_pattern, source.name):
+                self.name = source.name
         g = self.spec.geometry
         self._az_offsets = np.arange(g.n_azimuths) * (g.sweep_period / g.n_azimuths)
         encoder = np.round(np.arange(g.n_azimuths) * NAVTECH_ENCODER_SIZE / g.n_azimuths)
@@ -147,12 +154,12 @@ def _scans(sim: Simulation, workers: int) -> Iterator[RadarScan]:
         _ACTIVE = None
 
 
-def resolve_out_dir(out_dir: Path, spec: FormatSpec, start_time: float, seed: int) -> Path:
+def resolve_out_dir(out_dir: Path, sim: Simulation) -> Path:
     """``out_dir`` itself when its name already names a sequence of the format
-    (e.g. ``boreas-2021-08-05-13-34``), else that default name inside it."""
-    if re.fullmatch(spec.name_pattern, out_dir.name):
+    (e.g. ``boreas-2021-08-05-13-34``), else the simulation's name inside it."""
+    if re.fullmatch(sim.spec.name_pattern, out_dir.name):
         return out_dir
-    return out_dir / sequence_name(spec, start_time, seed)
+    return out_dir / sim.name
 
 
 def simulate_sequence(config: SimConfig, out_dir: str | Path, format_name: str, *, progress: bool = True) -> Path:
@@ -162,7 +169,7 @@ def simulate_sequence(config: SimConfig, out_dir: str | Path, format_name: str, 
     except ImportError as err:  # the writers are another module's job
         raise RuntimeError(f"no dataset writers available (fdrio.datasets.registry: {err})") from err
     sim = Simulation(config, format_name)
-    root = resolve_out_dir(Path(out_dir), sim.spec, sim.route.t0, config.seed)
+    root = resolve_out_dir(Path(out_dir), sim)
     writer = writer_for(format_name, root)
     workers = config.workers or os.cpu_count() or 1
     scans = _scans(sim, workers)
