@@ -75,26 +75,26 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
     workers = max(1, stream.workers)
     # spawned (not forked): the zenoh session's threads must not be copied
     pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-    bus = Bus(settings, stream.vehicle, "radar_odometry", stream.mode)
     try:
-        control = bus.inbox(bus.keys.init, bus.keys.eos)
-        # lossless: scans queue behind init in the same FIFO, so order is kept
-        scans: Inbox | Latest = control if stream.mode == "lossless" else Latest()
-        if stream.mode == "live":
+        bus = Bus(settings, stream.vehicle, "radar_odometry", stream.mode)
+        try:
+            control = bus.inbox(bus.keys.init, bus.keys.eos)
+            # lossless: scans queue behind init in the same FIFO, in order;
+            # live: only the newest scan waits
+            scans: Inbox | Latest = control if stream.mode == "lossless" else Latest()
             bus.subscribe(bus.keys.scan, scans.push)
-        else:
-            bus.subscribe(bus.keys.scan, control.push)
-        out = bus.publisher(bus.keys.odom_radar)
-        eos_pub = bus.publisher(bus.keys.eos, control=True)
-        bus.announce()
-        bus.start_status()
-        loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
-        loop.serve(control, scans, stop)
-        interrupted = stop.is_set()
-        eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
-        bus.stats.state = "stopped" if interrupted else "done"
+            out = bus.publisher(bus.keys.odom_radar)
+            eos_pub = bus.publisher(bus.keys.eos, control=True)
+            bus.announce()
+            bus.start_status()
+            loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
+            loop.serve(control, scans, stop)
+            interrupted = stop.is_set()
+            eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
+            bus.stats.state = "stopped" if interrupted else "done"
+        finally:
+            bus.close()
     finally:
-        bus.close()
         pool.shutdown(cancel_futures=True)
     return 130 if interrupted else 0
 
@@ -150,6 +150,7 @@ class _Loop:
             return True
         if isinstance(message, Init) and self.resolution is None:
             self.resolution = message.resolution
+            self.bus.stats.state = "running"
             self.odometry = RadarOdometry(self.config.radar, message.resolution)
             for early in self.early:
                 self._submit(early)

@@ -1,7 +1,7 @@
 """The replay service: a recorded sequence onto the bus, in the offline order.
 
 It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
-uses), decodes each scan, and publishes the initial pose, the scans and the IMU
+uses), decodes each scan (a few ahead, in threads), and publishes the initial pose, the scans and the IMU
 samples, then an end-of-stream marker with the counts. Pacing: real time
 (``stream.rate = 1``), k x real time, or as fast as the consumers take it
 (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from fdrio.bus import Bus, BusSettings, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.datasets.base import DatasetError
+from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
 from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
@@ -56,12 +59,30 @@ class Credit:
                 self._cond.wait(0.1)
 
 
-def _scan_message(reader, event: ScanEvent, imu_before: int) -> Scan:
+def _read(reader: SequenceReader, path: Path) -> RadarScan | str:
+    """One decoded scan, or the reason it could not be read."""
     try:
-        scan = reader.read_scan(event.path)
+        return reader.read_scan(path)
     except DatasetError as err:
+        return str(err)
+
+
+def _read_ahead(reader: SequenceReader, scans: list[ScanEvent], depth: int) -> Iterator[RadarScan | str]:
+    """The scans in order, decoded ``depth`` ahead in threads (PNG decoding
+    releases the GIL), so the disk and the decoder overlap the publishing."""
+    with ThreadPoolExecutor(max(1, depth)) as pool:
+        pending = deque(pool.submit(_read, reader, e.path) for e in scans[:depth])
+        for event in scans[depth:]:
+            yield pending.popleft().result()
+            pending.append(pool.submit(_read, reader, event.path))
+        while pending:
+            yield pending.popleft().result()
+
+
+def _scan_message(event: ScanEvent, scan: RadarScan | str, imu_before: int) -> Scan:
+    if isinstance(scan, str):
         empty = np.zeros(0)
-        return Scan(event.seq, event.time, event.time, imu_before, np.zeros((0, 0), np.uint8), empty, empty, error=str(err))
+        return Scan(event.seq, event.time, event.time, imu_before, np.zeros((0, 0), np.uint8), empty, empty, error=scan)
     return Scan(
         event.seq, scan.timestamp, event.time, imu_before, scan.power, scan.azimuths, scan.azimuth_times,
         scan.range_resolution, scan.range_offset, scan.source or str(event.path),
@@ -99,6 +120,7 @@ def run(
         bus.stats.state = "running"
         init_pub.put(Init(0, t0, x, y, yaw, reader.name, reader.format_name, cart_resolution(config, reader.format_name), len(scans), len(events) - len(scans)))
         started, n_imu = time.monotonic(), 0
+        decoded = _read_ahead(reader, scans, depth=2)
         for event in events:
             if stop.is_set():
                 break
@@ -111,11 +133,12 @@ def run(
                 continue
             if stream.mode == "lossless":
                 credit.wait(event.seq, stop)
-            message = _scan_message(reader, event, n_imu)
+            message = _scan_message(event, next(decoded), n_imu)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
+        decoded.close()
         interrupted = stop.is_set()
         bus.stats.set("rejected", credit.rejected)
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent}))
