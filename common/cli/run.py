@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..config import FdrioConfig
 from ..datasets.base import SequenceReader
-from ..evaluation.kitti import BOREAS_STEP, KITTI_STEP
+from ..evaluation.kitti import BOREAS_STEP, KITTI_STEP, Metrics
 from ._common import add_config_arguments, add_sequence_arguments, config_from_args, open_from_args
 
 
@@ -51,8 +51,9 @@ def default_step(format_name: str) -> int:
 
 
 def execute(reader: SequenceReader, config: FdrioConfig, out: Path, *, step: int | None = None,
-            workers: int | None = None, plots: bool = True, progress: bool = True) -> dict:
-    """Run, write the outputs, return the metrics document (shared by run and demo)."""
+            workers: int | None = None, plots: bool = True, progress: bool = True) -> tuple[dict, Metrics | None]:
+    """Run, write the outputs, return the metrics document and the drift
+    metrics (shared by run and demo)."""
     from ..evaluation.report import write_run_outputs
     from ..pipeline import cart_resolution, run_offline
 
@@ -84,7 +85,7 @@ def run_command(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     reader = open_from_args(args)
     out = args.out or Path("runs") / reader.name
-    doc = execute(reader, config, out, step=args.step, workers=args.workers, plots=not args.no_plots)
+    doc, _ = execute(reader, config, out, step=args.step, workers=args.workers, plots=not args.no_plots)
     print(f"{reader.name} ({reader.format_name}): {summary_line(doc)}")
     if doc["skipped_inputs"]:
         print(reader.report.summary(), file=sys.stderr)

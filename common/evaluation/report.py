@@ -81,8 +81,9 @@ def write_run_outputs(
     resolution: float,
     config: dict[str, Any],
     plots: bool = True,
-) -> dict[str, Any]:
-    """Write the run's trajectory files, metrics and plots; returns the metrics document."""
+) -> tuple[dict[str, Any], Metrics | None]:
+    """Write the run's trajectory files, metrics and plots; returns the
+    metrics document and the drift metrics (None without ground truth)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_tum(out_dir / "poses_tum.txt", result.trajectory)
     write_kitti(out_dir / "poses_kitti.txt", result.scan_poses)
@@ -96,7 +97,7 @@ def write_run_outputs(
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     if plots:
         _write_plots(result, out_dir, metrics, resolution)
-    return doc
+    return doc, metrics
 
 
 def _with_stamps(poses: PoseSeries, stamps: NDArray[np.int64]) -> PoseSeries:

@@ -6,7 +6,7 @@ The streaming services import the same pieces, so a streamed run and
 
 from .estimator import FusedState, Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, selected_scans, sensor_events
-from .offline import RunResult, StageTimes, cart_resolution, initial_pose, run_offline
+from .offline import RunResult, StageTimes, cart_resolution, initial_pose, refuse, run_offline
 
 __all__ = [
     "FusedState",
@@ -18,6 +18,7 @@ __all__ = [
     "cart_resolution",
     "clipped_imu",
     "initial_pose",
+    "refuse",
     "run_offline",
     "selected_scans",
     "sensor_events",

@@ -69,6 +69,8 @@ class RunResult:
     scan_poses: PoseSeries
     ground_truth: PoseSeries | None
     measurements: list[RadarMeasurement]
+    #: per used scan, in order: (the time the fusion got, the radar output or None)
+    radar_outputs: list[tuple[float, RadarMeasurement | None]]
     n_scans: int
     n_imu: int
     times: StageTimes
@@ -144,6 +146,7 @@ def run_offline(
     fusion = Fusion(config, t0, initial_pose(gt, t0))
     times = StageTimes()
     measurements: list[RadarMeasurement] = []
+    radar_outputs: list[tuple[float, RadarMeasurement | None]] = []
     n_workers = workers or os.cpu_count() or 1
     pool = None
     if n_workers > 1:
@@ -184,8 +187,9 @@ def run_offline(
                 if keep_pair is not None and event.seq == keep_pair and previous is not None:
                     pair = (previous, prepared)
                 previous = prepared
+            radar_outputs.append((prepared.timestamp if prepared is not None else event.time, measurement))
             tick = time.perf_counter()
-            fusion.on_radar(prepared.timestamp if prepared is not None else event.time, measurement)
+            fusion.on_radar(*radar_outputs[-1])
             times.fusion += time.perf_counter() - tick
             bar.update(1)
     finally:
@@ -200,9 +204,27 @@ def run_offline(
         scan_poses=fusion.scan_poses(),
         ground_truth=gt,
         measurements=measurements,
+        radar_outputs=radar_outputs,
         n_scans=len(scan_events),
         n_imu=n_imu,
         times=times,
         report=reader.report,
         prepared_pair=pair,
     )
+
+
+def refuse(reader: SequenceReader, config: FdrioConfig, radar_outputs: list[tuple[float, RadarMeasurement | None]]) -> Fusion:
+    """Run only the fusion again over a run's radar outputs, with another
+    Kalman configuration (same radar configuration and skip): the ablation's
+    filter variants cost no second pass of phase correlation."""
+    events = list(sensor_events(reader, config))
+    scan_events = [e for e in events if isinstance(e, ScanEvent)]
+    if len(scan_events) != len(radar_outputs):
+        raise ValueError(f"{reader.root}: {len(radar_outputs)} radar outputs for {len(scan_events)} scans: not the same scan selection")
+    fusion = Fusion(config, scan_events[0].time, initial_pose(reader.ground_truth(), scan_events[0].time))
+    for event in events:
+        if isinstance(event, ImuEvent):
+            fusion.on_imu(event)
+        else:
+            fusion.on_radar(*radar_outputs[event.seq])
+    return fusion

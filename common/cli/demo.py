@@ -1,0 +1,79 @@
+"""``fdrio demo``: the main job on the built-in default data.
+
+Simulates the default sequence once (Boreas layout, procedural route; cached
+under ``$FDRIO_CACHE`` or ``~/.cache/fdrio``), runs FD-RIO on it, evaluates
+it against the simulator's ground truth and prints the metrics table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from ._common import add_config_arguments, config_from_args
+
+#: bump when the simulator's output for the demo changes, so caches refresh
+DEMO_VERSION = 1
+DEMO_SEED = 7
+DEMO_FORMAT = "boreas"
+
+
+def cache_root() -> Path:
+    return Path(os.environ.get("FDRIO_CACHE", Path.home() / ".cache" / "fdrio"))
+
+
+def demo_sequence_path(*, progress: bool = True) -> Path:
+    """The demo sequence folder, simulated on first use (atomically: an
+    interrupted simulation never leaves a half-written cache)."""
+    from ..sim.config import SimConfig
+    from ..sim.sequence import simulate_sequence
+
+    home = cache_root() / f"demo-v{DEMO_VERSION}-seed{DEMO_SEED}"
+    done = [p for p in home.iterdir() if p.is_dir()] if home.is_dir() else []
+    if done:
+        return done[0]
+    home.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".demo-", dir=home.parent))
+    try:
+        if progress:
+            print(f"simulating the demo sequence into {home} (once; later runs reuse it)", file=sys.stderr)
+        made = simulate_sequence(SimConfig(seed=DEMO_SEED), staging / "seq", DEMO_FORMAT, progress=progress)
+        final = home / made.name
+        home.mkdir(exist_ok=True)
+        made.rename(final)
+        return final
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "demo",
+        help="simulate the default sequence (cached), run FD-RIO, print the metrics",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_config_arguments(parser)
+    parser.add_argument("--out", type=Path, default=Path("runs") / "demo", help="output folder (default: runs/demo)")
+    parser.add_argument("--workers", type=int, help="scan-loading processes (default: one per CPU)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..datasets.registry import open_sequence
+    from .evaluate import format_table
+    from .run import execute, summary_line
+
+    config = config_from_args(args)
+    reader = open_sequence(demo_sequence_path())
+    doc, metrics = execute(reader, config, args.out, workers=args.workers)
+    print(f"\nFD-RIO demo ({args.preset} preset) on the simulated sequence {reader.name}")
+    if metrics is not None:
+        print(format_table([metrics]))
+    print(summary_line(doc))
+    print(f"outputs in {args.out}/ (poses_tum.txt, metrics.json, trajectory.png, errors.png, registration.png)")
+    return 0

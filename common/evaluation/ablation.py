@@ -1,0 +1,125 @@
+"""The paper's ablation (Table IV) on one sequence.
+
+Rows, as the paper numbers them:
+
+1. Radar only: the raw registrations chained, no filter, no IMU;
+2. IMU + KF: the filter on IMU samples alone;
+3. Radar + KF: the filter on radar measurements alone;
+4. IMU, radar and KF, without the high-pass filter and without gyro bias;
+5. #4 with the gyro bias;
+6. #4 with the high-pass filter;
+7. #4 with both (FD-RIO).
+
+Rows 1-3 use the paper's radar pipeline (high-pass filter on). The radar
+front end runs once per distinct radar configuration (with and without the
+high-pass filter); the filter variants re-fuse those outputs.
+
+The "gyro bias" of rows 5 and 7 is, in the paper, a hand-tuned constant. Here
+it is the value given, or else :func:`static_gyro_bias`: the mean gyro reading
+while the ground truth stands still, which is what tuning against ground truth
+converges to.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..config import FdrioConfig
+from ..datasets.base import ImuSeries, PoseSeries, SequenceReader
+from ..pipeline.offline import refuse, run_offline
+from .kitti import EvaluationError, Metrics, evaluate_trajectory
+
+
+@dataclass(frozen=True)
+class AblationRow:
+    """One line of the table."""
+
+    number: int
+    name: str
+    metrics: Metrics | None
+    error: str = ""
+
+
+def static_gyro_bias(imu: ImuSeries, gt: PoseSeries, max_speed: float = 0.05) -> float:
+    """Mean yaw-rate reading while the ground truth stands still (speed below
+    ``max_speed`` m/s); raises ValueError when it never does."""
+    dt = np.diff(gt.t)
+    speed = np.hypot(np.diff(gt.x), np.diff(gt.y)) / np.where(dt > 0, dt, np.inf)
+    still = np.interp(imu.t, gt.t[1:], (speed < max_speed).astype(float)) > 0.99
+    if still.sum() < 10:
+        raise ValueError("the ground truth never stands still long enough to calibrate the gyro bias; pass --gyro-bias")
+    return float(np.mean(imu.wz[still]))
+
+
+def _kalman(**changes: object) -> Callable[[FdrioConfig], None]:
+    def apply(config: FdrioConfig) -> None:
+        config.kalman = dataclasses.replace(config.kalman, **changes)
+
+    return apply
+
+
+def _rows(gyro_bias: float) -> list[tuple[int, str, bool, Callable[[FdrioConfig], None]]]:
+    """(number, name, high-pass filter, Kalman changes) of the paper's rows."""
+    return [
+        (1, "Radar only", True, _kalman(enabled=False)),
+        (2, "IMU + KF", True, _kalman(use_radar=False, gyro_bias=0.0)),
+        (3, "Radar + KF", True, _kalman(use_imu=False)),
+        (4, "IMU, radar and KF", False, _kalman(gyro_bias=0.0)),
+        (5, "#4 & gyro bias", False, _kalman(gyro_bias=gyro_bias)),
+        (6, "#4 & HPF", True, _kalman(gyro_bias=0.0)),
+        (7, "#4 & HPF & gyro bias (FD-RIO)", True, _kalman(gyro_bias=gyro_bias)),
+    ]
+
+
+def run_ablation(
+    reader: SequenceReader,
+    base: FdrioConfig,
+    *,
+    step: int,
+    gyro_bias: float | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> tuple[list[AblationRow], float]:
+    """The seven rows on one sequence, and the gyro bias used."""
+    gt = reader.ground_truth()
+    if gt is None:
+        raise ValueError(f"{reader.root}: the ablation needs ground truth")
+    if gyro_bias is None:
+        imu = reader.imu()
+        if imu is None:
+            raise ValueError(f"{reader.root}: the ablation needs an IMU")
+        gyro_bias = static_gyro_bias(imu, gt)
+    radar_runs = {}
+    rows: list[AblationRow] = []
+    for number, name, high_pass, change in _rows(gyro_bias):
+        config = copy.deepcopy(base)
+        config.radar.high_pass = high_pass
+        change(config)
+        if high_pass not in radar_runs:
+            radar_config = copy.deepcopy(config)
+            radar_config.kalman = dataclasses.replace(base.kalman)
+            radar_runs[high_pass] = run_offline(reader, radar_config, workers=workers, progress=progress).radar_outputs
+        trajectory = refuse(reader, config, radar_runs[high_pass]).trajectory()
+        try:
+            rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
+        except EvaluationError as err:
+            rows.append(AblationRow(number, name, None, str(err)))
+    return rows, gyro_bias
+
+
+def ablation_markdown(rows: list[AblationRow], sequence: str) -> str:
+    """The table as the paper prints it: t% / deg per 100 m."""
+    lines = [f"| Test | {sequence} (t% / deg/100m) |", "|---|---|"]
+    for row in rows:
+        cell = (
+            f"{row.metrics.translation_error_percent:.2f} / {row.metrics.rotation_error_deg_per_100m:.2f}"
+            if row.metrics is not None
+            else f"n/a ({row.error})"
+        )
+        lines.append(f"| (#{row.number}) {row.name} | {cell} |")
+    return "\n".join(lines)
