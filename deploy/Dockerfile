@@ -40,6 +40,8 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
     MPLCONFIGDIR=/tmp/matplotlib
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=build /dist/ /dist/
+# The Zenoh configurations the services start with (docker-compose.yml).
+COPY deploy/zenoh/ /etc/fdrio/zenoh/
 RUN /opt/venv/bin/pip install --no-index --no-deps /dist/fdrio-*.whl \
  && rm -rf /dist \
  && mkdir -p /data /logs /var/cache/fdrio \
