@@ -57,14 +57,18 @@ def occlusion_buffer(occ: Occluders, ox: FloatArray, oy: FloatArray, world_angle
     n = world_angle.size
     if len(occ) == 0:
         return np.full((n, _HITS), np.inf), np.ones((n, _HITS)), np.full((n, _HITS), -1, np.int64)
-    dx, dy = np.cos(world_angle)[:, None], np.sin(world_angle)[:, None]
-    ex, ey = (occ.x1 - occ.x0)[None, :], (occ.y1 - occ.y0)[None, :]
-    wx, wy = occ.x0[None, :] - ox[:, None], occ.y0[None, :] - oy[:, None]
+    # float32: centimetres are plenty for a z-buffer, and it halves the memory traffic
+    f32 = np.float32
+    dx, dy = np.cos(world_angle).astype(f32)[:, None], np.sin(world_angle).astype(f32)[:, None]
+    ex, ey = (occ.x1 - occ.x0).astype(f32)[None, :], (occ.y1 - occ.y0).astype(f32)[None, :]
+    cx, cy = float(np.mean(ox)), float(np.mean(oy))  # local origin keeps float32 precise
+    wx = (occ.x0 - cx).astype(f32)[None, :] - (ox - cx).astype(f32)[:, None]
+    wy = (occ.y0 - cy).astype(f32)[None, :] - (oy - cy).astype(f32)[:, None]
     denom = dx * ey - dy * ex
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (wx * ey - wy * ex) / denom  # range along the ray
         u = (wx * dy - wy * dx) / denom  # position along the segment
-    t = np.where((u >= 0) & (u <= 1) & (t > 0) & np.isfinite(t), t, np.inf)
+    t = np.where((u >= 0) & (u <= 1) & (t > 0) & np.isfinite(t), t, f32(np.inf))
     k = min(_HITS, t.shape[1])
     idx = np.argpartition(t, k - 1, axis=1)[:, :k] if t.shape[1] > k else np.tile(np.arange(t.shape[1]), (n, 1))
     rng_k = np.take_along_axis(t, idx, axis=1)
