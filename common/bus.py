@@ -138,7 +138,12 @@ class Publisher:
         self.sent = 0
 
     def put(self, message: Message) -> None:
-        self._publisher.put(encode(message))
+        self.put_bytes(encode(message))
+
+    def put_bytes(self, payload: bytes) -> None:
+        """An already encoded payload (a message relayed from a log as it
+        travelled, or a test's deliberately malformed one)."""
+        self._publisher.put(payload)
         self.sent += 1
 
 

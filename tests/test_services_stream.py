@@ -202,13 +202,13 @@ def test_fusion_counts_a_malformed_message_and_carries_on(hub, config_path: Path
         imu = bus.publisher(bus.keys.imu)
         eos = bus.publisher(bus.keys.eos, control=True)
         control.put(m.Init(0, 10.0, 0.0, 0.0, 0.0, "s", "boreas", 0.2384, 0, 2))
-        imu._publisher.put(b"\x93not-a-message")
+        imu.put_bytes(b"\x93not-a-message")
         imu.put(m.Imu(0, 10.01, 0.1, 0.0, 0.0, 0))
         imu.put(m.Imu(1, 10.02, 0.1, 0.0, 0.0, 0))
         eos.put(m.Eos(0, 0.0, "replay", {"scan": 0, "imu": 2}))
         eos.put(m.Eos(0, 0.0, "radar_odometry", {"odom": 0}))
         done = _eos_of(box, "fusion")
-        assert done.counts["rejected"] == 1 and done.counts["state"] == 2
+        assert done.counts["rejected"] == 1 and done.counts["state"] == 2  # the two good samples fused
     finally:
         stop.set()
         thread.join(30)
@@ -230,7 +230,7 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
         for k in range(2):
             scan = _scan(k, rng.uniform(-20, 20, (30, 2)), rng, 0.0596, -0.31)
             if k == 1:
-                scans._publisher.put(b"\x81\xa6schema\xa9fdrio.Bad")
+                scans.put_bytes(b"\x81\xa6schema\xa9fdrio.Bad")
             scans.put(m.Scan(k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times, scan.range_resolution, scan.range_offset))
         control.put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
         done = _eos_of(box, "radar_odometry", timeout=60)
