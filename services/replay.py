@@ -141,7 +141,8 @@ def run(
         decoded.close()
         interrupted = stop.is_set()
         bus.stats.set("rejected", credit.rejected)
-        eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent}))
+        elapsed_ms = int(1000 * (time.monotonic() - started))
+        eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))
         bus.stats.state = "stopped" if interrupted else "done"
     finally:
         bus.close()

@@ -142,7 +142,7 @@ def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, con
     assert status["radar_odometry"].counts["out"] == N_SCANS
     # the lossless run at the fastest rate dropped nothing
     eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
-    assert eos["replay"] == {"scan": N_SCANS, "imu": offline.n_imu}
+    assert {k: eos["replay"][k] for k in ("scan", "imu")} == {"scan": N_SCANS, "imu": offline.n_imu}
     assert eos["radar_odometry"]["dropped"] == 0 and eos["radar_odometry"]["odom"] == N_SCANS
     assert eos["fusion"]["forced"] == 0 and eos["fusion"]["late"] == 0
 
@@ -162,6 +162,9 @@ def test_live_mode_with_an_overloaded_odometry_drops_counts_and_finishes(
     seqs = [o.seq for o in odom]
     assert seqs == sorted(set(seqs))  # newest scan wins, never out of order
     assert len(_raw_messages(result.mcap, keys.pose)) > 0
+    # paced at 4 x real time: never faster than the sequence span allows
+    imu = _raw_messages(result.mcap, keys.imu)
+    assert eos["replay"]["elapsed_ms"] >= 1000 * (imu[-1].t - imu[0].t) / 4.0
 
 
 @pytest.fixture()
