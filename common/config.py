@@ -62,6 +62,11 @@ class RadarConfig:
     #: (search the angle that maximises the translation correlation peak
     #: around the coarse one: the trap fix that uses the whole image)
     rotation_refinement: str = "none"
+    #: interpolation when the later image is turned back: "linear" (paper's
+    #: plain choice) or "cubic". Linear interpolation blurs by an amount that
+    #: depends on the angle (none at exactly 0), which biases the angle search
+    #: towards 0 on real scans; cubic blurs far less
+    turn_interpolation: str = "linear"
     #: half-width and step (degrees) of the "translation_peak" angle search
     rotation_search_span: float = 1.0
     rotation_search_step: float = 0.25
@@ -215,6 +220,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(
             f"radar.rotation_search_step must be positive and not above rotation_search_span, got {r.rotation_search_step}, {r.rotation_search_span}"
         )
+    if r.turn_interpolation not in ("linear", "cubic"):
+        raise ConfigError(f"radar.turn_interpolation must be 'linear' or 'cubic', got {r.turn_interpolation!r}")
     if not 0.0 <= r.rotation_whitening <= 1.0:
         raise ConfigError(f"radar.rotation_whitening must be in [0, 1], got {r.rotation_whitening}")
     if r.near_range_mask < 0 or r.correlation_lowpass < 0 or r.fft_threads < 1:

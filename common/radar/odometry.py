@@ -87,6 +87,7 @@ def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
         rotation_refinement="translation_peak",
         correlation_lowpass=0.15,
         peak_refinement="gaussian",
+        turn_interpolation="cubic",
     )
 
 
@@ -145,7 +146,7 @@ class RadarFrontEnd:
         return PreparedScan(timestamp, end_time, source, image, spectrum, self._rotation.signature(spectrum))
 
     def _peak_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
-        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle), refinement="none").height
+        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle, self.config.turn_interpolation), refinement="none").height
 
     def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> float:
         """The angle near ``coarse`` whose turned-back later image correlates
@@ -176,7 +177,7 @@ class RadarFrontEnd:
     def translation(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> Peak:
         """The translation step: the later image turned back by ``angle`` and
         phase correlated; shift (rows, columns) in pixels and peak height."""
-        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle))
+        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle, self.config.turn_interpolation))
 
     def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
         """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""

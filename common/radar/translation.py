@@ -23,14 +23,22 @@ from .fft import RealFFT
 from .phasecorr import Peak, cross_power, find_peak, gaussian_lowpass, spectrum_weight_norm
 
 
-def turn_image(image: NDArray[np.float32], angle: float) -> NDArray[np.float32]:
+_INTERPOLATION = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
+
+
+def turn_image(image: NDArray[np.float32], angle: float, interpolation: str = "linear") -> NDArray[np.float32]:
     """The image turned counter-clockwise on screen by ``angle`` radians about
     its centre (the sensor): undoes a counter-clockwise (left) turn of the
-    sensor, which turns the scene clockwise in the image."""
+    sensor, which turns the scene clockwise in the image. ``interpolation``
+    is "linear" or "cubic"."""
+    if interpolation not in _INTERPOLATION:
+        raise ValueError(f"unknown interpolation {interpolation!r} (known: {', '.join(_INTERPOLATION)})")
     size = image.shape[0]
     c = (size - 1) / 2.0
     m = cv2.getRotationMatrix2D((c, c), float(np.degrees(angle)), 1.0)
-    return cv2.warpAffine(image, m, (image.shape[1], size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return cv2.warpAffine(
+        image, m, (image.shape[1], size), flags=_INTERPOLATION[interpolation], borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+    )
 
 
 class TranslationEstimator:
