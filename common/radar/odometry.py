@@ -85,6 +85,7 @@ def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
         rotation_angular_cutoff=0.1,
         rotation_whitening=0.0,
         rotation_refinement="translation_peak",
+        rotation_search_step=0.5,
         correlation_lowpass=0.15,
         peak_refinement="gaussian",
         turn_interpolation="cubic",
