@@ -27,6 +27,14 @@ angular frequencies too. ``rotation_angular_cutoff`` keeps only the lower
 angular frequencies. The remaining sensor-fixed structure (square border,
 near range) is removed by the window (``window="disc"``,
 ``near_range_mask``), before the FFT.
+
+Measured on the real Oxford pairs (true yaws 0.35-0.66 degrees), even with
+these fixes this estimate is only good to about 0.3 degrees: between two
+scans the magnitude spectrum changes with the scene itself (parallax,
+occlusion, what enters and leaves the image). It is therefore used as the
+coarse angle of a search on the translation peak
+(``rotation_refinement="translation_peak"``, in the front end), which brings
+the median error to 0.08 degrees.
 """
 
 from __future__ import annotations
