@@ -103,3 +103,14 @@ def test_output_has_the_navtech_level_comb() -> None:
     levels = set(np.unique(power).tolist())
     assert {0, 6, 10}.issubset(levels)
     assert not levels & {1, 2, 3, 4, 5, 7, 8}
+
+
+def test_multipath_ghost_appears_further_out_on_the_same_azimuth() -> None:
+    pole = _world(_points([(20.0, 0.0)]))
+    clean = render_scan(pole, _route(0.0), TIMES, AZIMUTHS, G, QUIET, np.random.default_rng(2))
+    ghosty = render_scan(pole, _route(0.0), TIMES, AZIMUTHS, G, dataclasses.replace(QUIET, ghost_probability=1.0), np.random.default_rng(2))
+    beyond = (slice(0, 2), slice(_bin(21.0), _bin(41.0)))
+    extra = ghosty[beyond].astype(int) - clean[beyond]
+    assert extra.max() > 10
+    direct = ghosty[0:2, _bin(19.5) : _bin(20.5)].max()
+    assert ghosty[beyond][extra > 10].max() < direct  # weaker than the echo it copies
