@@ -62,9 +62,14 @@ class BusSettings:
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """The transport options every service command takes."""
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT", help="zenoh endpoint to listen on (repeatable)")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help=f"zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:{DEFAULT_PORT})")
-    parser.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE", help="zenoh json5 file (replaces --listen/--connect)")
+    endpoint = {"action": "append", "default": [], "metavar": "ENDPOINT"}
+    parser.add_argument("--listen", **endpoint, help="zenoh endpoint to listen on (repeatable)")
+    parser.add_argument(
+        "--connect", **endpoint, help=f"zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:{DEFAULT_PORT})"
+    )
+    parser.add_argument(
+        "--zenoh-config", type=Path, default=None, metavar="FILE", help="zenoh json5 file (replaces --listen/--connect)"
+    )
 
 
 def settings_from_args(args: argparse.Namespace) -> BusSettings:

@@ -53,7 +53,7 @@ class Keys:
         #: every data and status key (what the logger records)
         self.all = f"{self.root}/**"
         self.status_all = f"{self.root}/status/*"
-        #: liveliness tokens live outside the data keys so ``all`` never sees them
+        #: liveliness tokens (zenoh keeps them apart from data: ``all`` never sees them)
         self.alive_all = f"{self.root}/alive/*"
 
     def status(self, service: str) -> str:

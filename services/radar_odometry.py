@@ -47,7 +47,10 @@ def _prepare(payload: bytes, config: RadarConfig, resolution: float) -> tuple[tu
         return header, None, message.error
     if resolution not in _front_ends:
         _front_ends[resolution] = RadarFrontEnd(config, resolution)
-    scan = RadarScan(message.t, message.azimuth_times, message.azimuths, message.power, message.range_resolution, message.range_offset, message.source)
+    scan = RadarScan(
+        message.t, message.azimuth_times, message.azimuths, message.power,
+        message.range_resolution, message.range_offset, message.source,
+    )
     return header, _front_ends[resolution].prepare(scan), ""
 
 

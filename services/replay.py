@@ -118,7 +118,9 @@ def run(
         bus.start_status()
         bus.wait_for(wait_for, ready_timeout, stop)
         bus.stats.state = "running"
-        init_pub.put(Init(0, t0, x, y, yaw, reader.name, reader.format_name, cart_resolution(config, reader.format_name), len(scans), len(events) - len(scans)))
+        resolution = cart_resolution(config, reader.format_name)
+        n_imu_total = len(events) - len(scans)
+        init_pub.put(Init(0, t0, x, y, yaw, reader.name, reader.format_name, resolution, len(scans), n_imu_total))
         started, n_imu = time.monotonic(), 0
         decoded = _read_ahead(reader, scans, depth=2)
         for event in events:

@@ -138,7 +138,8 @@ def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, con
     # every service reported its status; those upstream of the logger's end ended done
     status = {s.service: s for s in _raw_messages(result.mcap, *(keys.status(n) for n in SERVICES))}
     assert set(status) == set(SERVICES)
-    assert {n: status[n].state for n in ("replay", "radar_odometry", "fusion")} == dict.fromkeys(("replay", "radar_odometry", "fusion"), "done")
+    upstream = ("replay", "radar_odometry", "fusion")
+    assert {n: status[n].state for n in upstream} == dict.fromkeys(upstream, "done")
     assert status["radar_odometry"].counts["out"] == N_SCANS
     # the lossless run at the fastest rate dropped nothing
     eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
@@ -234,7 +235,10 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
             scan = _scan(k, rng.uniform(-20, 20, (30, 2)), rng, 0.0596, -0.31)
             if k == 1:
                 scans.put_bytes(b"\x81\xa6schema\xa9fdrio.Bad")
-            scans.put(m.Scan(k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times, scan.range_resolution, scan.range_offset))
+            scans.put(m.Scan(
+                k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times,
+                scan.range_resolution, scan.range_offset,
+            ))
         control.put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
         done = _eos_of(box, "radar_odometry", timeout=60)
         assert done.counts == {"odom": 2, "dropped": 0, "rejected": 1}
