@@ -15,13 +15,13 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from fdrio.bus import Bus, BusSettings, stop_on_signals
+from fdrio.bus import Bus, BusError, BusSettings, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
@@ -52,10 +52,15 @@ class Credit:
                 self._answered = max(self._answered, message.seq)
                 self._cond.notify_all()
 
-    def wait(self, seq: int, stop: threading.Event) -> None:
-        """Block until scan ``seq`` may go out (fewer than ``window`` unanswered)."""
+    def wait(self, seq: int, stop: threading.Event, gone: Callable[[], set[str]]) -> None:
+        """Block until scan ``seq`` may go out (fewer than ``window`` unanswered).
+
+        Raises :class:`BusError` when a consumer's liveliness token disappears
+        meanwhile: its answers will never come, and waiting would hang the run."""
         with self._cond:
             while seq - self._answered > self.window and not stop.is_set():
+                if missing := gone():
+                    raise BusError(f"replay: {', '.join(sorted(missing))} went away in the middle of the run")
                 self._cond.wait(0.1)
 
 
@@ -117,6 +122,7 @@ def run(
         bus.announce()
         bus.start_status()
         bus.wait_for(wait_for, ready_timeout, stop)
+        alive = bus.alive()
         bus.stats.state = "running"
         resolution = cart_resolution(config, reader.format_name)
         n_imu_total = len(events) - len(scans)
@@ -134,7 +140,7 @@ def run(
                 n_imu += 1
                 continue
             if stream.mode == "lossless":
-                credit.wait(event.seq, stop)
+                credit.wait(event.seq, stop, lambda: set(wait_for) - alive.names())
             message = _scan_message(event, next(decoded), n_imu)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)

@@ -246,3 +246,28 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
         stop.set()
         thread.join(30)
     assert code == [0]
+
+
+def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence: Path, config_path: Path) -> None:
+    from fdrio.bus import BusError
+    from fdrio.services import replay
+
+    port, _ = hub
+    consumer = Bus(loopback(port, hub=False), "test", "radar_odometry")
+    consumer.announce()  # alive, but never answers a scan
+    errors: list[BaseException] = []
+
+    def run_replay() -> None:
+        try:
+            settings = loopback(port, hub=False)
+            replay.run(load_config(config_path), settings, sequence, wait_for=("radar_odometry",), stop=threading.Event())
+        except BusError as err:
+            errors.append(err)
+
+    thread = threading.Thread(target=run_replay, daemon=True)
+    thread.start()
+    thread.join(3.0)
+    assert thread.is_alive()  # blocked on the credit window
+    consumer.close(linger=0)
+    thread.join(30)
+    assert not thread.is_alive() and "radar_odometry went away" in str(errors[0])

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
-from ..bus import add_bus_arguments, settings_from_args
+from ..bus import BusError, add_bus_arguments, settings_from_args
 from ..config import FdrioConfig, load_config, validate
 
 SERVICES = ("replay", "radar_odometry", "fusion", "logger")
@@ -49,6 +50,15 @@ def with_stream_overrides(config: FdrioConfig, **overrides: object) -> FdrioConf
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the service; a transport failure is a one-line error and exit status 1."""
+    try:
+        return _run(args)
+    except BusError as err:
+        print(f"fdrio service {args.service}: error: {err}", file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.service == "logger":
         from ..services import logger
 
