@@ -29,7 +29,8 @@ def test_the_road_is_free_and_features_line_it() -> None:
     surfaces = world.scatterers.surface
     assert np.unique(surfaces[surfaces >= 0]).size > 20  # facades, fences, cars, vegetation
     assert np.count_nonzero(surfaces < 0) > 1000  # poles and ground clutter
-    assert set(np.unique(np.round(world.occluders.transmission, 2))) >= {cfg.facade_transmission, cfg.fence_transmission}
+    for kind in (cfg.facade_transmission, cfg.fence_transmission, cfg.vegetation_transmission):
+        assert np.any(np.isclose(world.occluders.transmission, kind))
 
 
 def test_same_seed_same_world() -> None:
@@ -45,11 +46,12 @@ def test_moving_vehicles_drive_along_the_road_at_their_speed() -> None:
     t = route.t0 + route.duration / 2
     s1, _ = world._movers_at(t)
     s2, _ = world._movers_at(t + 0.5)
-    common = np.intersect1d(s1.surface, s2.surface)
+    car1, car2 = (-2 - s1.surface) // 4, (-2 - s2.surface) // 4  # mover index of each scatterer
+    common = np.intersect1d(car1, car2)
     assert common.size > 0
-    for sid in common[:5]:
-        a, b = s1.surface == sid, s2.surface == sid
+    for car in common[:5]:
+        a, b = car1 == car, car2 == car
         moved = np.hypot(s2.x[b].mean() - s1.x[a].mean(), s2.y[b].mean() - s1.y[a].mean())
         speed = np.hypot(s1.vx[a][0], s1.vy[a][0])
         assert 0.5 * speed * 0.5 < moved < 1.2 * speed * 0.5 + 0.1  # along a curved road, at most straight-line
-        assert abs(world.movers.speed[-2 - int(sid)]) == pytest.approx(speed)
+        assert abs(world.movers.speed[car]) == pytest.approx(speed)

@@ -50,10 +50,14 @@ class WorldConfig:
     road_clearance: float = 3.0
     #: facade distance from the route centre line, metres (min, max)
     facade_offset: tuple[float, float] = (6.0, 14.0)
+    #: buildings behind the street front (seen through side streets and above
+    #: low fences): per 30 m of town on each side, and their distance from the road, metres
+    backdrop_per_30m: float = 0.6
+    backdrop_offset: tuple[float, float] = (18.0, 70.0)
     #: facade echo at 10 m and normal incidence, dB (sensor output units)
     facade_db: float = 70.0
     #: fraction of power a facade lets through (glass, gaps)
-    facade_transmission: float = 0.05
+    facade_transmission: float = 0.005
     #: fence echo at 10 m, dB, and the fraction it lets through
     fence_db: float = 68.0
     fence_transmission: float = 0.6

@@ -103,24 +103,33 @@ class _Builder:
         self.next_surface += 1
         return self.next_surface - 1
 
-    def points(self, x: FloatArray, y: FloatArray, level: FloatArray, normal: FloatArray | None = None, surface: int = -1) -> None:
+    def points(self, x: FloatArray, y: FloatArray, level: FloatArray, normal: FloatArray | None = None, surface: int | IntArray = -1) -> None:
         n = x.size
         self.scat.append(
             Scatterers(
                 np.asarray(x, float), np.asarray(y, float), np.asarray(level, float),
                 np.full(n, _ISOTROPIC) if normal is None else np.asarray(normal, float),
-                np.full(n, surface, np.int64), np.zeros(n), np.zeros(n),
+                np.broadcast_to(np.asarray(surface, np.int64), (n,)).copy(), np.zeros(n), np.zeros(n),
             )
         )
 
-    def polyline(self, x: FloatArray, y: FloatArray, level_db: float, transmission: float, texture_db: float = 4.0) -> None:
+    def polyline(self, x: FloatArray, y: FloatArray, level_db: float, transmission: float, texture_db: float = 4.0, faces: bool = False) -> None:
         """An extended surface through the vertices (x, y): occluding segments
-        between vertices, and textured scatterers every ``surface_spacing``."""
+        between vertices, and textured scatterers every ``surface_spacing``.
+
+        A street front (``faces=False``) is one surface, so that it never
+        shadows itself at grazing angles; a closed outline (``faces=True``: a
+        building, a car) gives every side its own surface, so that the near
+        sides hide the far ones."""
         if x.size < 2:
             return
-        sid = self.surface_id()
         n_seg = x.size - 1
-        self.occ.append(Occluders(x[:-1], y[:-1], x[1:], y[1:], np.full(n_seg, transmission), np.full(n_seg, sid, np.int64)))
+        if faces:
+            sids = np.arange(self.next_surface, self.next_surface + n_seg, dtype=np.int64)
+            self.next_surface += n_seg
+        else:
+            sids = np.full(n_seg, self.surface_id(), np.int64)
+        self.occ.append(Occluders(x[:-1], y[:-1], x[1:], y[1:], np.full(n_seg, transmission), sids))
         seg_len = np.hypot(np.diff(x), np.diff(y))
         arc = np.concatenate(([0.0], np.cumsum(seg_len)))
         s = np.arange(self.rng.uniform(0, self.cfg.surface_spacing), arc[-1], self.cfg.surface_spacing)
@@ -134,13 +143,20 @@ class _Builder:
         strong = self.rng.random(s.size) < 0.08
         level[strong] += self.rng.uniform(10.0, 30.0, strong.sum())
         normal[strong] = _ISOTROPIC
-        self.points(px, py, level, normal, sid)
+        self.points(px, py, level, normal, sids[seg])
+
+    def building(self, cx: float, cy: float, heading: float, length: float, depth: float) -> None:
+        """A rectangular building: four facades around one block."""
+        lx = np.array([1, 1, -1, -1, 1]) * length / 2
+        ly = np.array([1, -1, -1, 1, 1]) * depth / 2
+        c, s = np.cos(heading), np.sin(heading)
+        self.polyline(cx + c * lx - s * ly, cy + s * lx + c * ly, self.cfg.facade_db, self.cfg.facade_transmission, faces=True)
 
     def car(self, cx: float, cy: float, heading: float, level_db: float) -> None:
         """A parked car: an occluding box with strong corners and weaker sides."""
         bx, by = _car_outline(cx, cy, heading)
-        self.polyline(bx, by, level_db - 8.0, 0.02, texture_db=5.0)
-        self.points(bx[:4], by[:4], level_db + self.rng.normal(0, 3, 4), None, self.next_surface - 1)
+        self.polyline(bx, by, level_db - 8.0, 0.02, texture_db=5.0, faces=True)
+        self.points(bx[:4], by[:4], level_db + self.rng.normal(0, 3, 4))
 
     def blob(self, cx: float, cy: float, radius: float, n: int, level_db: float, transmission: float) -> None:
         """Vegetation: many weak scatterers in a disc, and a cross of penetrable segments."""
@@ -213,14 +229,15 @@ class World:
             # ds/dt along the path, turned into a world velocity
             vx, vy = abs(m.speed[i]) * np.cos(heading), abs(m.speed[i]) * np.sin(heading)
             bx, by = _car_outline(cx, cy, heading)
-            sid = -2 - int(i)
-            occ.append(Occluders(bx[:-1], by[:-1], bx[1:], by[1:], np.full(4, 0.02), np.full(4, sid, np.int64)))
+            # one surface per side (ids below -1: mover i has -2 - 4 i - side)
+            sids = -2 - 4 * int(i) - np.arange(4, dtype=np.int64)
+            occ.append(Occluders(bx[:-1], by[:-1], bx[1:], by[1:], np.full(4, 0.02), sids))
             # corners plus a few points along the sides
             k = np.linspace(0, 1, 4, endpoint=False)
             px = np.concatenate([bx[j] + k * (bx[j + 1] - bx[j]) for j in range(4)])
             py = np.concatenate([by[j] + k * (by[j + 1] - by[j]) for j in range(4)])
             n = px.size
-            scat.append(Scatterers(px, py, np.full(n, m.level_db[i]), np.full(n, _ISOTROPIC), np.full(n, sid, np.int64), np.full(n, vx), np.full(n, vy)))
+            scat.append(Scatterers(px, py, np.full(n, m.level_db[i]), np.full(n, _ISOTROPIC), np.repeat(sids, k.size), np.full(n, vx), np.full(n, vy)))
         return Scatterers.concat(scat), Occluders.concat(occ)
 
 
@@ -262,6 +279,12 @@ def build_world(path: PathSamples, cfg: WorldConfig, rng: np.random.Generator, t
                     hi = min(i + int(length / 3), path.s.size - 1)
                     b.polyline(*offset_line(i, hi, side, rng.uniform(8.0, 40.0)), cfg.fence_db, cfg.fence_transmission, texture_db=6.0)
                 i += length
+        # the town behind the street front: buildings at random orientations
+        for k in range(0, path.s.size, 30):
+            if zones[zone_of[k]] == 2 or rng.random() > cfg.backdrop_per_30m:
+                continue
+            off = side * rng.uniform(*cfg.backdrop_offset)
+            b.building(path.x[k] + off * nx[k], path.y[k] + off * ny[k], path.heading[k] + rng.normal(0, 0.3), rng.uniform(8, 30), rng.uniform(8, 20))
         # poles along the kerb
         s_pole = np.cumsum(rng.uniform(0.5, 1.5, int(path.s[-1] / cfg.pole_spacing * 1.2) + 1) * cfg.pole_spacing)
         s_pole = s_pole[s_pole < path.s[-1]]
