@@ -125,3 +125,18 @@ def test_a_zenoh_json5_file_overrides_the_defaults(tmp_path, port: int) -> None:
     finally:
         talker.close(linger=0)
         listener.close(linger=0)
+
+
+def test_default_sessions_are_loopback_peers_without_multicast() -> None:
+    import json
+
+    from fdrio.bus import zenoh_config
+
+    config = zenoh_config(loopback(7001, hub=False))
+    assert json.loads(config.get_json("mode")) == "peer"
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(config.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7001"]
+    assert json.loads(config.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+    hub = zenoh_config(loopback(7001, hub=True))
+    assert json.loads(hub.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7001"]
+    assert json.loads(hub.get_json("connect/endpoints")) == []
