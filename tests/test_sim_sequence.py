@@ -99,3 +99,14 @@ def test_a_drive_along_a_real_trajectory_keeps_its_name_and_firmware(boreas_gt: 
     assert sim.spec.geometry.n_bins == 3360  # before the 2021-09-21 firmware switch
     assert sim.n_scans == 4
     assert sim.scan(0).power.shape == (400, 3360)
+
+
+def test_boreas_drives_after_the_firmware_switch_get_the_finer_range_bins() -> None:
+    from fdrio.datasets.constants import BOREAS_NEW, BOREAS_OLD, BOREAS_RESOLUTION_SWITCH_UNIX
+
+    late = Simulation(dataclasses.replace(SHORT, seconds=0.5, start_time=BOREAS_RESOLUTION_SWITCH_UNIX + 3600.0), "boreas")
+    assert late.spec.geometry == BOREAS_NEW
+    scan = late.scan(0)
+    assert scan.power.shape == (BOREAS_NEW.n_azimuths, BOREAS_NEW.n_bins)
+    assert scan.range_resolution == BOREAS_NEW.range_resolution
+    assert Simulation(dataclasses.replace(SHORT, seconds=0.5), "boreas").spec.geometry == BOREAS_OLD
