@@ -1,8 +1,8 @@
 """The streaming system end to end: real service processes over zenoh on loopback.
 
 A tiny Boreas-layout sequence (10 scans of point reflectors, 100 Hz IMU) is
-written with the dataset writer; the services' poses must equal
-``run_offline``'s, every sequence number must be accounted for, live mode under
+written with the dataset writer, and four seconds of the simulator's drive
+(marked slow); the services' poses must equal ``run_offline``'s, every sequence number must be accounted for, live mode under
 an overloaded odometry must drop, count and finish, and malformed messages
 must be counted, not crash a service.
 """
@@ -86,6 +86,16 @@ def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
+def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Four seconds of the simulator's drive (its own scene, IMU noise and bias)."""
+    from fdrio.sim.config import RouteConfig, SimConfig
+    from fdrio.sim.sequence import simulate_sequence
+
+    config = SimConfig(seed=3, seconds=4.0, workers=1, route_config=RouteConfig(initial_rest=0.5))
+    return simulate_sequence(config, tmp_path_factory.mktemp("sim"), "boreas", progress=False)
+
+
+@pytest.fixture(scope="module")
 def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
     path.write_text(CONFIG_TOML)
@@ -108,7 +118,11 @@ def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
     return config, result
 
 
-def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, config_path: Path) -> None:
+@pytest.mark.parametrize("which", ["sequence", pytest.param("simulated", marks=pytest.mark.slow)])
+def test_streamed_run_equals_the_offline_run(
+    which: str, request: pytest.FixtureRequest, tmp_path: Path, config_path: Path
+) -> None:
+    sequence = request.getfixturevalue(which)
     config, result = _launch(sequence, tmp_path, config_path)
     keys = m.Keys("test")
     offline = run_offline(open_sequence(sequence), config, workers=1, progress=False)
@@ -116,10 +130,11 @@ def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, con
     odom = _raw_messages(result.mcap, keys.odom_radar)
     poses = _raw_messages(result.mcap, keys.pose)
     # every sequence number of every stream, once, in order
-    assert [s.seq for s in odom] == list(range(offline.n_scans)) == list(range(N_SCANS))
+    n_scans = offline.n_scans
+    assert n_scans >= 10 and [s.seq for s in odom] == list(range(n_scans))
     assert [s.seq for s in imu] == list(range(offline.n_imu))
     assert [p.seq for p in poses] == list(range(offline.n_scans + offline.n_imu))
-    assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == N_SCANS - 1
+    assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == n_scans - 1
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses
@@ -140,11 +155,11 @@ def test_streamed_run_equals_the_offline_run(sequence: Path, tmp_path: Path, con
     assert set(status) == set(SERVICES)
     upstream = ("replay", "radar_odometry", "fusion")
     assert {n: status[n].state for n in upstream} == dict.fromkeys(upstream, "done")
-    assert status["radar_odometry"].counts["out"] == N_SCANS
+    assert status["radar_odometry"].counts["out"] == n_scans
     # the lossless run at the fastest rate dropped nothing
     eos = {e.source: e.counts for e in _raw_messages(result.mcap, keys.eos)}
-    assert {k: eos["replay"][k] for k in ("scan", "imu")} == {"scan": N_SCANS, "imu": offline.n_imu}
-    assert eos["radar_odometry"]["dropped"] == 0 and eos["radar_odometry"]["odom"] == N_SCANS
+    assert {k: eos["replay"][k] for k in ("scan", "imu")} == {"scan": n_scans, "imu": offline.n_imu}
+    assert eos["radar_odometry"]["dropped"] == 0 and eos["radar_odometry"]["odom"] == n_scans
     assert eos["fusion"]["forced"] == 0 and eos["fusion"]["late"] == 0
 
 
