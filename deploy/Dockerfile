@@ -36,7 +36,7 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
     LANG=C.UTF-8 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    XDG_CACHE_HOME=/var/cache/fdrio \
+    FDRIO_CACHE=/var/cache/fdrio \
     MPLCONFIGDIR=/tmp/matplotlib
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=build /dist/ /dist/

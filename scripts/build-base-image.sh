@@ -29,8 +29,14 @@ if [[ "${1:-}" != "--force" ]] && docker image inspect "$IMAGE" > /dev/null 2>&1
     exit 0
 fi
 if ! command -v debootstrap > /dev/null; then
-    echo "build-base-image: debootstrap is missing (apt-get install -y debootstrap)" >&2
-    exit 1
+    # A fresh CI machine has apt and root but not debootstrap.
+    if [[ "$(id -u)" == 0 ]] && command -v apt-get > /dev/null; then
+        echo "build-base-image: installing debootstrap"
+        { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap; } > /dev/null
+    else
+        echo "build-base-image: debootstrap is missing (apt-get install -y debootstrap)" >&2
+        exit 1
+    fi
 fi
 
 # The Debian mirror apt is configured with: a one-line `deb URL bookworm ...`
