@@ -114,3 +114,14 @@ def test_multipath_ghost_appears_further_out_on_the_same_azimuth() -> None:
     assert extra.max() > 10
     direct = ghosty[0:2, _bin(19.5) : _bin(20.5)].max()
     assert ghosty[beyond][extra > 10].max() < direct  # weaker than the echo it copies
+
+
+def test_the_seam_rows_see_from_the_start_and_the_end_pose() -> None:
+    """A pole straight ahead: the first row sees it from where the sweep began,
+    the last row from 5 m further on (20 m/s for a quarter turn)."""
+    ahead = _world(_points([(30.0, 0.0)]))
+    cfg = dataclasses.replace(QUIET, doppler_beta=0.0)
+    power = render_scan(ahead, _route(20.0), TIMES, AZIMUTHS, G, cfg, np.random.default_rng(0))
+    end_x = 20.0 * (TIMES[-1] - TIMES[0])
+    assert _peak_range(power, 0, 30.0, window=8.0) == pytest.approx(30.0, abs=2 * G.range_resolution)
+    assert _peak_range(power, N - 1, 30.0, window=8.0) == pytest.approx(30.0 - end_x, abs=2 * G.range_resolution)

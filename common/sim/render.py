@@ -5,7 +5,9 @@ scan matcher must survive):
 
 * every azimuth is seen from the pose at its own timestamp (motion
   distortion): each scatterer is assigned to the azimuth that looks at it
-  *when the sensor is where it is at that moment* (two fixed-point steps);
+  *when the sensor is where it is at that moment* (fixed-point steps); at the
+  seam of the sweep a scatterer is seen twice, from the start pose and from
+  the end pose, as the real sensor does;
 * occlusion: a z-buffer of rays, each cast from the pose of its azimuth; a
   scatterer behind a surface keeps only that surface's transmission (walls
   ~5 %, fences and vegetation more), a surface never hides its own echoes;
@@ -84,9 +86,9 @@ def occlusion_buffer(occ: Occluders, ox: FloatArray, oy: FloatArray, world_angle
 
 
 def _beam_kernel(cfg: RenderConfig, az_step: float, n_az: int) -> FloatArray:
-    """Two-way antenna amplitude pattern on the azimuth grid, centred on index 0
-    (circular: the sweep closes on itself)."""
-    d = np.mod(np.arange(n_az) * az_step + np.pi, 2 * np.pi) - np.pi
+    """Two-way antenna amplitude pattern on an ``n_az``-row grid, centred on row 0
+    (negative offsets wrap to the end, as the FFT convolution wants)."""
+    d = (np.mod(np.arange(n_az) + n_az // 2, n_az) - n_az // 2) * az_step
     fwhm = np.radians(cfg.beam_width_deg)
     main_db = -24.0 * (d / fwhm) ** 2  # twice the one-way Gaussian -3 dB at fwhm / 2
     extent = np.radians(cfg.side_lobe_extent_deg)
@@ -104,8 +106,8 @@ def _range_kernel(cfg: RenderConfig, resolution: float, n_fft: int) -> FloatArra
 
 
 def _respond(field: NDArray[np.complex64], cfg: RenderConfig, az_step: float, resolution: float) -> NDArray[np.complex64]:
-    """Convolve the echo field with the beam (circular in azimuth) and the range
-    response (zero-padded in range), in the Fourier domain."""
+    """Convolve the echo field with the beam and the range response, in the
+    Fourier domain (the caller pads the azimuth rows, range is zero-padded here)."""
     n_az, n_bins = field.shape
     n_fft = sp_fft.next_fast_len(n_bins + int(np.ceil(cfg.range_side_lobe_extent_m / resolution)) + 8)
     beam = sp_fft.fft(_beam_kernel(cfg, az_step, n_az))
@@ -115,18 +117,41 @@ def _respond(field: NDArray[np.complex64], cfg: RenderConfig, az_step: float, re
     return sp_fft.ifft2(spectrum)[:, :n_bins]
 
 
-def _assign_azimuths(scat: Scatterers, px: FloatArray, py: FloatArray, pyaw: FloatArray, az0: float, az_step: float) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
-    """Fractional azimuth index, range and sensor angle of every scatterer as
-    seen from the pose of the azimuth that looks at it, and that azimuth."""
-    n_az = px.size
-    a = np.full(len(scat), n_az // 2 - 1, np.int64)
+def _assign_azimuths(
+    scat: Scatterers, px: FloatArray, py: FloatArray, pyaw: FloatArray, pad: int, az0: float, az_step: float, start: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Fractional row (of the sweep; may run ``pad`` rows past either end), range
+    and extended-timeline index of every scatterer, seen from the pose of the
+    row that looks at it; the fixed point nearest to the ``start`` rows.
+
+    The pose arrays cover rows ``-pad .. n + pad - 1`` (index = row + pad)."""
+    n_az = px.size - 2 * pad
+    row = np.asarray(start, np.float64)
     for _ in range(3):
-        dx, dy = scat.x - px[a], scat.y - py[a]
+        e = np.clip(np.round(row).astype(np.int64) + pad, 0, px.size - 1)
+        dx, dy = scat.x - px[e], scat.y - py[e]
         # the sensor angle runs clockwise from forward: yaw - world angle
-        phi = np.mod(pyaw[a] - np.arctan2(dy, dx), 2 * np.pi)
+        phi = np.mod(pyaw[e] - np.arctan2(dy, dx), 2 * np.pi)
         frac = np.mod((phi - az0) / az_step, n_az)
-        a = np.round(frac).astype(np.int64) % n_az
-    return frac, np.hypot(dx, dy), phi, a
+        # the turn (before, during or after this sweep) nearest to the current guess
+        row = frac + n_az * np.round((row - frac) / n_az)
+    return row, np.hypot(dx, dy), e
+
+
+def _both_sides_of_the_seam(scat: Scatterers, px: FloatArray, py: FloatArray, pyaw: FloatArray, pad: int, az0: float, az_step: float) -> tuple[Scatterers, FloatArray, FloatArray, NDArray[np.int64]]:
+    """Assign every scatterer to its row; one near the start/end of the sweep
+    is also seen half a turn of time later/earlier from the other end (the
+    sensor has moved meanwhile), so it gets a second solution there."""
+    n_az = px.size - 2 * pad
+    row, rng_m, e = _assign_azimuths(scat, px, py, pyaw, pad, az0, az_step, np.full(len(scat), n_az / 2 - 1))
+    early, late = np.flatnonzero(row < pad), np.flatnonzero(row > n_az - 1 - pad)
+    if early.size + late.size == 0:
+        return scat, row, rng_m, e
+    again = np.concatenate([early, late])
+    start = np.concatenate([row[early] + n_az, row[late] - n_az])
+    row2, rng2, e2 = _assign_azimuths(scat.take(again), px, py, pyaw, pad, az0, az_step, start)
+    both = scat.take(np.concatenate([np.arange(len(scat)), again]))
+    return both, np.concatenate([row, row2]), np.concatenate([rng_m, rng2]), np.concatenate([e, e2])
 
 
 def render_scan(
@@ -145,19 +170,25 @@ def render_scan(
     n_az, n_bins = azimuths.size, geometry.n_bins
     az_step = 2 * np.pi / n_az
     max_range = n_bins * geometry.range_resolution + geometry.range_offset
-    px, py, pyaw = sensor_poses(route, azimuth_times, cfg.motion_distortion)
-    mid = n_az // 2 - 1
-    scat, occ = world.local(float(px[mid]), float(py[mid]), max_range + 10.0, float(azimuth_times[mid]))
+    # the timeline runs a beam width past both ends of the sweep, so that the
+    # rows at the seam see what the antenna sees just before / after the sweep
+    pad = int(np.ceil(np.radians(cfg.side_lobe_extent_deg) / az_step)) + 2
+    dt = (azimuth_times[-1] - azimuth_times[0]) / (n_az - 1)
+    t_ext = np.clip(azimuth_times[0] + np.arange(-pad, n_az + pad) * dt, route.t0, route.t1)
+    t_ext[pad : pad + n_az] = azimuth_times
+    px, py, pyaw = sensor_poses(route, t_ext, cfg.motion_distortion)
+    mid = pad + n_az // 2 - 1
+    scat, occ = world.local(float(px[mid]), float(py[mid]), max_range + 10.0, float(t_ext[mid]))
 
     # --- occlusion z-buffer: rays cast from the pose of their azimuth
     n_rays = n_az * cfg.occlusion_rays
-    ray_az = np.arange(n_rays) // cfg.occlusion_rays
+    ray_az = pad + np.arange(n_rays) // cfg.occlusion_rays
     ray_phi = azimuths[0] + np.arange(n_rays) * (2 * np.pi / n_rays)
     hit_r, hit_t, hit_s = occlusion_buffer(occ, px[ray_az], py[ray_az], pyaw[ray_az] - ray_phi)
 
     # --- each scatterer at its own azimuth's pose
-    frac, rng_m, phi, a = _assign_azimuths(scat, px, py, pyaw, float(azimuths[0]), az_step)
-    ray = np.round(np.mod(phi - azimuths[0], 2 * np.pi) / (2 * np.pi) * n_rays).astype(np.int64) % n_rays
+    scat, row, rng_m, a = _both_sides_of_the_seam(scat, px, py, pyaw, pad, float(azimuths[0]), az_step)
+    ray = np.round(np.mod(row, n_az) * cfg.occlusion_rays).astype(np.int64) % n_rays
     in_front = (hit_r[ray] < rng_m[:, None] - 0.2) & (hit_s[ray] != scat.surface[:, None])
     transmission = np.prod(np.where(in_front, hit_t[ray], 1.0), axis=1)
 
@@ -175,7 +206,7 @@ def render_scan(
     # --- Doppler: the closing speed shortens the measured range
     measured = rng_m.copy()
     if cfg.doppler_beta:
-        t_a = azimuth_times[a]
+        t_a = t_ext[a]
         svx, svy = route.world_velocity(t_a)
         ux, uy = np.cos(world_dir), np.sin(world_dir)
         closing = (svx - scat.vx) * ux + (svy - scat.vy) * uy
@@ -183,12 +214,13 @@ def render_scan(
 
     # --- multipath ghosts: an echo again further out on the same azimuth
     ghost = (level > cfg.ghost_min_db) & (rng.random(level.size) < cfg.ghost_probability)
-    frac = np.concatenate([frac, frac[ghost]])
+    frac = np.concatenate([row, row[ghost]]) + pad
     measured = np.concatenate([measured, measured[ghost] + rng.uniform(3.0, 20.0, ghost.sum())])
     level = np.concatenate([level, level[ghost] - cfg.ghost_loss_db])
 
     # --- coherent deposit (bilinear in azimuth and range), then beam and range response
-    field = _respond(_deposit(frac, (measured - geometry.range_offset) / geometry.range_resolution, level, n_az, n_bins, rng), cfg, az_step, geometry.range_resolution)
+    field = _deposit(frac, (measured - geometry.range_offset) / geometry.range_resolution, level, n_az + 2 * pad, n_bins, rng)
+    field = _respond(field, cfg, az_step, geometry.range_resolution)[pad : pad + n_az]
     re, im = np.ascontiguousarray(field.real), np.ascontiguousarray(field.imag)
 
     # --- receiver: leakage, noise floor, integer amplitude, 20 log10, saturation
@@ -215,13 +247,13 @@ def _saturate(level: NDArray[np.float32], cfg: RenderConfig) -> NDArray[np.float
 
 def _deposit(frac_az: FloatArray, bin_pos: FloatArray, level_db: FloatArray, n_az: int, n_bins: int, rng: np.random.Generator) -> NDArray[np.complex64]:
     """Sum complex echoes (amplitude from dB, random phase) into the polar grid."""
-    keep = (bin_pos >= 0) & (bin_pos < n_bins - 1)
+    keep = (bin_pos >= 0) & (bin_pos < n_bins - 1) & (frac_az >= 0) & (frac_az < n_az - 1)
     frac_az, bin_pos, level_db = frac_az[keep], bin_pos[keep], level_db[keep]
     amp = 10.0 ** (level_db / 20.0) * np.exp(1j * rng.uniform(0, 2 * np.pi, level_db.size))
     a0 = np.floor(frac_az).astype(np.int64)
     b0 = np.floor(bin_pos).astype(np.int64)
     fa, fb = frac_az - a0, bin_pos - b0
-    index = np.concatenate([((a0 + da) % n_az) * n_bins + b0 + db for da in (0, 1) for db in (0, 1)])
+    index = np.concatenate([(a0 + da) * n_bins + b0 + db for da in (0, 1) for db in (0, 1)])
     weight = np.concatenate([amp * wa * wb for wa in (1 - fa, fa) for wb in (1 - fb, fb)])
     size = n_az * n_bins
     re = np.bincount(index, weights=weight.real, minlength=size)
