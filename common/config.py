@@ -70,6 +70,11 @@ class RadarConfig:
     #: half-width and step (degrees) of the "translation_peak" angle search
     rotation_search_span: float = 1.0
     rotation_search_step: float = 0.25
+    #: downsampling factor of the images the coarse grid of that search
+    #: correlates (1 = full size); the last three trials, which place the
+    #: angle, always use the full images. 2 makes each grid trial a quarter
+    #: of the cost (a 320 px correlation at 640 px)
+    rotation_search_downsample: int = 1
     #: Gaussian weighting (sigma, cycles/px) of the translation cross-power
     #: spectrum: 0 = off (paper: pure phase correlation, every frequency equal,
     #: the noise-only high frequencies included)
@@ -220,6 +225,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(
             f"radar.rotation_search_step must be positive and not above rotation_search_span, got {r.rotation_search_step}, {r.rotation_search_span}"
         )
+    if r.rotation_search_downsample < 1 or r.image_size % r.rotation_search_downsample:
+        raise ConfigError(f"radar.rotation_search_downsample must be >= 1 and divide image_size, got {r.rotation_search_downsample}")
     if r.turn_interpolation not in ("linear", "cubic"):
         raise ConfigError(f"radar.turn_interpolation must be 'linear' or 'cubic', got {r.turn_interpolation!r}")
     if not 0.0 <= r.rotation_whitening <= 1.0:

@@ -18,11 +18,12 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import cv2
 from numpy.typing import NDArray
 
 from ..config import RadarConfig
 from ..datasets.base import RadarScan
-from .phasecorr import Peak, disc_window, hann_window
+from .phasecorr import Peak, disc_window, hann_window, parabola_vertex
 from .polar import PolarToCartesian
 from .rotation import RotationEstimator
 from .translation import TranslationEstimator, turn_image
@@ -41,6 +42,10 @@ class PreparedScan:
     image: NDArray[np.float32]  # cartesian power image (no window)
     spectrum: NDArray[np.complex64]  # rfft2 of the windowed image
     signature: NDArray[np.complex64]  # rotation signature (see RotationEstimator)
+    #: downsampled image and its windowed spectrum for the coarse angle
+    #: search (None when that search runs on the full images)
+    search_image: NDArray[np.float32] | None = None
+    search_spectrum: NDArray[np.complex64] | None = None
 
 
 @dataclass(frozen=True)
@@ -86,6 +91,7 @@ def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
         rotation_whitening=0.0,
         rotation_refinement="translation_peak",
         rotation_search_step=0.5,
+        rotation_search_downsample=2,
         correlation_lowpass=0.15,
         peak_refinement="gaussian",
         turn_interpolation="cubic",
@@ -120,6 +126,13 @@ class RadarFrontEnd:
             peak_refinement=config.peak_refinement,
             fft_threads=config.fft_threads,
         )
+        factor = config.rotation_search_downsample
+        self._search: TranslationEstimator | None = None
+        if config.rotation_refinement == "translation_peak" and factor > 1:
+            small = size // factor
+            self._search = TranslationEstimator(
+                small, build_window(config, small, resolution * factor), lowpass=config.correlation_lowpass, fft_threads=config.fft_threads
+            )
         self._rotation = RotationEstimator(
             size,
             high_pass=config.high_pass,
@@ -144,28 +157,46 @@ class RadarFrontEnd:
             raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
         image = np.ascontiguousarray(image, dtype=np.float32)
         spectrum = self._translation.spectrum(image)
-        return PreparedScan(timestamp, end_time, source, image, spectrum, self._rotation.signature(spectrum))
+        signature = self._rotation.signature(spectrum)
+        if self._search is None:
+            return PreparedScan(timestamp, end_time, source, image, spectrum, signature)
+        small = cv2.resize(image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
+        return PreparedScan(timestamp, end_time, source, image, spectrum, signature, small, self._search.spectrum(small))
 
     def _peak_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
-        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle, self.config.turn_interpolation), refinement="none").height
+        turned = turn_image(later.image, angle, self.config.turn_interpolation)
+        return self._translation.correlate(earlier.spectrum, turned, refinement="none").height
+
+    def _search_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
+        """:meth:`_peak_height` on the downsampled search images, when there are any."""
+        if self._search is None or earlier.search_spectrum is None or later.search_image is None:
+            return self._peak_height(earlier, later, angle)
+        turned = turn_image(later.search_image, angle, self.config.turn_interpolation)
+        return self._search.correlate(earlier.search_spectrum, turned, refinement="none").height
 
     def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> float:
         """The angle near ``coarse`` whose turned-back later image correlates
-        best with the earlier one: a grid over +-span at ``step``, a finer grid
-        at step / 4 around its best point, then a parabola through the best
-        fine point and its neighbours. (The peak height is not a parabola over
-        a whole coarse step, hence the second grid.)"""
+        best with the earlier one.
+
+        A grid over +-span at ``step`` (on the downsampled images when
+        configured: the peak height is a broad, smooth function of the angle,
+        about a degree wide on real scans, so a quarter of the pixels find its
+        top to a fraction of a step) and a parabola through its best point and
+        neighbours; then three full-size trials at step / 4 around that
+        vertex and their parabola place the angle. The full-size stage is what
+        keeps the accuracy: the downsampled grid alone is off by 0.1-0.2
+        degrees on the real Oxford pairs."""
         step = np.radians(self.config.rotation_search_step)
         k = int(round(self.config.rotation_search_span / self.config.rotation_search_step))
         angles = coarse + step * np.arange(-k, k + 1)
-        best = float(angles[int(np.argmax([self._peak_height(earlier, later, a) for a in angles]))])
-        fine = best + step / 4.0 * np.arange(-2, 3)
-        heights = np.array([self._peak_height(earlier, later, a) for a in fine])
-        j = int(np.clip(np.argmax(heights), 1, len(fine) - 2))
-        left, centre, right = heights[j - 1 : j + 2]
-        denom = left - 2.0 * centre + right
-        offset = np.clip(0.5 * (left - right) / denom, -1.0, 1.0) if denom < 0 else 0.0
-        return float(fine[j] + step / 4.0 * offset)
+        heights = [self._search_height(earlier, later, a) for a in angles]
+        j = int(np.clip(np.argmax(heights), 1, 2 * k - 1))
+        centre = float(angles[j] + step * parabola_vertex(*heights[j - 1 : j + 2]))
+        fine = step / 4.0
+        triple = [self._peak_height(earlier, later, centre + o) for o in (-fine, 0.0, fine)]
+        if triple[0] - 2.0 * triple[1] + triple[2] < 0.0:
+            return centre + fine * parabola_vertex(*triple, limit=1.0)
+        return centre + fine * float(np.argmax(triple) - 1)  # no peak inside: the best trial
 
     def rotation(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float]:
         """The rotation step: (angle in radians, CCW positive; Fourier-Mellin

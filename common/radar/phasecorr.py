@@ -61,13 +61,15 @@ class Peak:
     height: float
 
 
-def _parabolic_offset(left: float, centre: float, right: float) -> float:
-    """Vertex of the parabola through three samples, relative to the centre,
-    clamped to half a sample (a flat or non-peaked triple gives 0)."""
+def parabola_vertex(left: float, centre: float, right: float, limit: float = 0.5) -> float:
+    """Vertex of the parabola through three equally spaced samples, in sample
+    steps from the centre, clamped to ``+-limit`` (a flat or non-peaked triple
+    gives 0). ``limit`` 0.5 suits a centre that is the highest sample; a
+    wider one lets a triple around a predicted peak move further."""
     denom = left - 2.0 * centre + right
     if denom >= 0.0:
         return 0.0
-    return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+    return float(np.clip(0.5 * (left - right) / denom, -limit, limit))
 
 
 def _gaussian_offset(left: float, centre: float, right: float) -> float:
@@ -75,11 +77,11 @@ def _gaussian_offset(left: float, centre: float, right: float) -> float:
     Gaussian peak); falls back to the plain parabola when a sample is not
     positive."""
     if min(left, centre, right) <= 0.0:
-        return _parabolic_offset(left, centre, right)
-    return _parabolic_offset(float(np.log(left)), float(np.log(centre)), float(np.log(right)))
+        return parabola_vertex(left, centre, right)
+    return parabola_vertex(float(np.log(left)), float(np.log(centre)), float(np.log(right)))
 
 
-_REFINERS = {"parabolic": _parabolic_offset, "gaussian": _gaussian_offset}
+_REFINERS = {"parabolic": parabola_vertex, "gaussian": _gaussian_offset}
 
 
 def find_peak(surface: FloatArray, refinement: str = "none") -> Peak:
