@@ -134,7 +134,7 @@ class RenderConfig:
 
 @dataclass
 class ImuConfig:
-    """The IMU error model (body frame, continuous-time densities)."""
+    """The IMU error model (body frame): per-sample white noise, constant biases, a bias random walk."""
 
     #: gyro white noise standard deviation per sample, rad/s
     gyro_noise: float = 0.002
