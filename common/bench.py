@@ -1,0 +1,288 @@
+"""Runtime of each stage of the method, as ``fdrio bench`` prints it.
+
+Why a benchmark of its own: the paper's speed claim (70 ms per scan on an
+i7-13700 *including* loading; rotation 6 ms, translation 22 ms; about 1 ms per
+IMU sample) splits the work into stages, and so must any comparison: the
+radar front end per stage for the paper's and the refined configuration, the
+PNG decode (loading), the Kalman filter per IMU sample and per radar update,
+and - on a sequence - the whole offline run in scans per second.
+
+Content matters only for the PNG decode (zlib); the radar stages cost the same
+on any scan of one geometry. Real Oxford scans are used when the shared data
+is there (``FDRIO_SHARED_DATA``), else scans of the built-in simulator.
+
+Times are wall-clock (``perf_counter``) medians and minima, with the CPU time
+of this process beside them: on a shared machine the wall time includes
+waiting for a core, the CPU time does not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .config import FdrioConfig, KalmanConfig, RadarConfig
+from .datasets.base import RadarScan
+from .datasets.constants import OXFORD
+from .radar.odometry import RadarFrontEnd, refined_radar_config
+
+#: simulated scans used when no real data is there (consecutive, one drive)
+_SIM_SCANS = 3
+#: IMU samples per KF repetition (a second at the Boreas rate)
+_KF_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class Timing:
+    """One timed stage: per-call wall and CPU times over the repetitions."""
+
+    group: str
+    config: str
+    stage: str
+    wall_ms: tuple[float, ...]
+    cpu_ms: tuple[float, ...]
+
+    def row(self) -> dict:
+        return {
+            "group": self.group,
+            "config": self.config,
+            "stage": self.stage,
+            "ms_median": float(np.median(self.wall_ms)),
+            "ms_min": float(np.min(self.wall_ms)),
+            "ms_mean": float(np.mean(self.wall_ms)),
+            "cpu_ms_median": float(np.median(self.cpu_ms)),
+            "repeats": len(self.wall_ms),
+        }
+
+
+def _timed(fn: Callable[[], object], repeats: int, per_call: int = 1) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Wall and CPU milliseconds per call of ``fn`` (``per_call`` = calls it makes)."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append((time.perf_counter() - w0) * 1e3 / per_call)
+        cpu.append((time.process_time() - c0) * 1e3 / per_call)
+    return tuple(wall), tuple(cpu)
+
+
+def machine() -> dict:
+    """What ran the benchmark: CPU model, cores, load, library versions."""
+    import cv2
+    import pyfftw
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "load_average_1min": load,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pyfftw": pyfftw.__version__,
+        "opencv": cv2.__version__,
+    }
+
+
+def oxford_folder() -> Path | None:
+    """The shared real Oxford sample (``oxford-tiny``), if it is there."""
+    from .sim.realism import default_oxford_scan
+
+    first = default_oxford_scan()
+    return first.parent.parent if first is not None else None
+
+
+def bench_scans() -> tuple[list[RadarScan], str]:
+    """Consecutive radar scans to time the front end on, and where they came from."""
+    folder = oxford_folder()
+    if folder is not None:
+        from .datasets.oxford import OxfordReader
+
+        return list(OxfordReader(folder).scans()), f"real Oxford scans ({folder})"
+    from .sim.config import SimConfig
+    from .sim.sequence import Simulation
+
+    sim = Simulation(SimConfig(seed=0, seconds=10.0), "boreas")
+    return [sim.scan(i) for i in range(_SIM_SCANS)], "simulated Boreas scans"
+
+
+def radar_configs() -> dict[str, RadarConfig]:
+    """The two configurations every table compares."""
+    return {"paper": RadarConfig(), "refined": refined_radar_config()}
+
+
+def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: float = OXFORD.cart_resolution) -> list[Timing]:
+    """Per-stage times of the radar front end, per configuration: polar->cart,
+    prepare (windowed FFTs, rotation signature, search images), rotation,
+    translation, and their sum (one prepare and one registration per scan).
+    Repetitions cycle through the consecutive pairs of ``scans``."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    if scans is None:
+        scans, _ = bench_scans()
+    if len(scans) < 2:
+        raise ValueError("the radar benchmark needs at least two consecutive scans")
+    out: list[Timing] = []
+    for name, config in radar_configs().items():
+        front_end = RadarFrontEnd(config, resolution)
+        prepared = [front_end.prepare(s) for s in scans]
+        pairs = list(zip(prepared, prepared[1:]))
+        turned = [(a, b, front_end.rotation(a, b)[0]) for a, b in pairs]
+        scan_it, prepared_it, pair_it, turned_it = (itertools.cycle(x) for x in (scans, prepared, pairs, turned))
+        stages = {
+            "polar->cart": lambda: front_end.cartesian(next(scan_it)),
+            "prepare": lambda: front_end.prepare_image(next(prepared_it).image, 0.0, 0.0),
+            "rotation": lambda: front_end.rotation(*next(pair_it)),
+            "translation": lambda: front_end.translation(*next(turned_it)),
+        }
+        timed = []
+        for stage, fn in stages.items():
+            wall, cpu = _timed(fn, repeats)
+            timed.append(Timing("radar", name, stage, wall, cpu))
+        out.extend(timed)
+        total_wall = tuple(np.sum([t.wall_ms for t in timed], axis=0))
+        total_cpu = tuple(np.sum([t.cpu_ms for t in timed], axis=0))
+        out.append(Timing("radar", name, "total per scan", total_wall, total_cpu))
+    return out
+
+
+def bench_loading(repeats: int) -> list[Timing]:
+    """PNG decode into a :class:`RadarScan`: a Boreas-layout file (written from
+    a simulated scan, so it compresses as real data does) and, when the shared
+    data is there, a real Oxford file."""
+    from .datasets.boreas import BoreasReader, BoreasWriter
+    from .sim.realism import simulated_scan
+
+    out = []
+    with tempfile.TemporaryDirectory(prefix="fdrio-bench-") as tmp:
+        path = BoreasWriter(tmp).write_scan(simulated_scan(None))
+        reader = BoreasReader(Path(tmp))
+        out.append(Timing("loading", "-", "PNG decode, Boreas (simulated scan)", *_timed(lambda: reader.read_scan(path), repeats)))
+    folder = oxford_folder()
+    if folder is not None:
+        from .datasets.oxford import OxfordReader
+
+        oxford = OxfordReader(folder)
+        first = oxford.scan_paths()[0]
+        out.append(Timing("loading", "-", "PNG decode, Oxford (real scan)", *_timed(lambda: oxford.read_scan(first), repeats)))
+    return out
+
+
+def bench_kf(repeats: int) -> list[Timing]:
+    """Kalman filter cost per IMU sample and per radar update (each includes
+    its predict step), for the paper's filter and the one that estimates the
+    gyro bias."""
+    from .fusion.kf import FusionFilter
+
+    rng = np.random.default_rng(0)
+    imu = rng.normal(0.0, 0.1, (_KF_SAMPLES, 3))
+    out = []
+    for name, config in (("paper", KalmanConfig()), ("refined", dataclasses.replace(KalmanConfig(), estimate_gyro_bias=True))):
+        kf = FusionFilter(config, 0.0)
+        clock = iter(range(1, 10**9))
+
+        def imu_run() -> None:
+            for wz, ax, ay in imu:
+                kf.process_imu(next(clock) * 0.005, wz, ax, ay)
+
+        def radar_run() -> None:
+            for _ in range(_KF_SAMPLES):
+                kf.process_radar(next(clock) * 0.005, 5.0, 0.0, 0.01, 0.3)
+
+        out.append(Timing("kf", name, "per IMU sample", *_timed(imu_run, repeats, _KF_SAMPLES)))
+        out.append(Timing("kf", name, "per radar update", *_timed(radar_run, repeats, _KF_SAMPLES)))
+    return out
+
+
+def bench_sequence(path: Path, workers: int = 1) -> list[dict]:
+    """End to end: ``run_offline`` once per preset on a sequence folder (loading
+    included); scans per second of wall time and the stage sums it reports."""
+    from .datasets.registry import open_sequence
+    from .pipeline import run_offline
+    from .presets import apply_preset
+
+    rows = []
+    for preset in ("paper", "refined"):
+        reader = open_sequence(path)
+        result = run_offline(reader, apply_preset(FdrioConfig(), preset), workers=workers, progress=False)
+        times = result.times
+        rows.append(
+            {
+                "config": preset,
+                "sequence": str(path),
+                "workers": workers,
+                "scans": result.n_scans,
+                "imu_samples": result.n_imu,
+                "wall_s": times.wall,
+                "scans_per_s": result.radar_hz,
+                "ms_per_scan": 1e3 * times.wall / result.n_scans if result.n_scans else float("nan"),
+                "load_and_prepare_s": times.load_and_prepare,
+                "register_s": times.register,
+                "fusion_s": times.fusion,
+            }
+        )
+    return rows
+
+
+def run_benchmarks(repeats: int, sequence: Path | None = None, workers: int = 1) -> dict:
+    """Everything ``fdrio bench`` reports, as one JSON-ready document."""
+    scans, source = bench_scans()
+    timings = bench_radar(repeats, scans) + bench_loading(repeats) + bench_kf(repeats)
+    return {
+        "machine": machine(),
+        "radar_scans": source,
+        "repeats": repeats,
+        "stages": [t.row() for t in timings],
+        "sequence": bench_sequence(sequence, workers) if sequence is not None else [],
+    }
+
+
+def _cell(row: dict) -> str:
+    return f"{row['ms_median']:.3g} | {row['ms_min']:.3g} | {row['cpu_ms_median']:.3g}"
+
+
+def markdown(report: dict) -> str:
+    """The benchmark document as markdown tables (a header, then one table per group)."""
+    m = report["machine"]
+    lines = [
+        "# fdrio bench",
+        "",
+        f"Machine: {m['cpu']}, {m['cores']} cores ({m['usable_cores']} usable), load average {m['load_average_1min']:.2f}; "
+        f"Python {m['python']}, numpy {m['numpy']}, pyfftw {m['pyfftw']}, OpenCV {m['opencv']}.",
+        f"Radar stages on {report['radar_scans']}; {report['repeats']} repetitions; "
+        "ms = wall-clock median | minimum | CPU-time median.",
+    ]
+    titles = {"radar": "Radar front end, ms per scan", "loading": "Loading, ms per scan", "kf": "Kalman filter, ms per call"}
+    for group, title in titles.items():
+        rows = [r for r in report["stages"] if r["group"] == group]
+        configs = list(dict.fromkeys(r["config"] for r in rows))
+        stages = list(dict.fromkeys(r["stage"] for r in rows))
+        header = " | ".join(f"{c} median | {c} min | {c} CPU" if c != "-" else "median | min | CPU" for c in configs)
+        lines += ["", f"## {title}", "", f"| stage | {header} |", "|---" * (1 + 3 * len(configs)) + "|"]
+        for stage in stages:
+            cells = [_cell(r) for c in configs for r in rows if r["config"] == c and r["stage"] == stage]
+            lines.append(f"| {stage} | {' | '.join(cells)} |")
+    if report["sequence"]:
+        lines += ["", f"## End to end (run_offline, {report['sequence'][0]['sequence']})", "",
+                  "| config | workers | scans | wall s | scans/s | ms/scan |", "|---|---|---|---|---|---|"]
+        for r in report["sequence"]:
+            lines.append(f"| {r['config']} | {r['workers']} | {r['scans']} | {r['wall_s']:.2f} | {r['scans_per_s']:.2f} | {r['ms_per_scan']:.1f} |")
+    return "\n".join(lines) + "\n"
