@@ -47,15 +47,17 @@ trap 'rm -rf "$TMP"' EXIT
 
 rm -rf "$OUT"
 mkdir -p "$OUT"
-# Wheels for fdrio and its whole dependency closure, pinned by the venv
-# (sdists such as filterpy are built into wheels here, once).
-"$PY" -m pip wheel --quiet --wheel-dir "$TMP/all" --constraint "$TMP/constraints.txt" .
+# fdrio's runtime dependencies, as pyproject.toml declares them.
+"$PY" -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))' \
+    > "$TMP/dependencies.txt"
+# Wheels for their whole closure, pinned by the venv (sdists such as
+# filterpy are built into wheels here, once).
+"$PY" -m pip wheel --quiet --wheel-dir "$TMP/all" --constraint "$TMP/constraints.txt" -r "$TMP/dependencies.txt"
 # The build backend for installing fdrio from source inside the image.
 "$PY" -m pip download --quiet --only-binary=:all: --dest "$OUT" "setuptools>=68" wheel
 
-# Keep the dependency wheels, drop fdrio's own (the image builds it from the
-# source it copies, in a later layer), and pin the closure.
-find "$TMP/all" -name 'fdrio-*.whl' -delete
+# Keep the wheels and pin the closure (fdrio itself is built in the image
+# from the source it copies, in a later layer).
 cp "$TMP"/all/*.whl "$OUT"/
 "$PY" - "$TMP/all" > "$OUT/requirements.txt" <<'EOF'
 import pathlib, sys
