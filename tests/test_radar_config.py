@@ -31,6 +31,8 @@ def test_refined_config_keeps_the_base_geometry():
         ("rotation_angular_cutoff", 0.0),
         ("rotation_whitening", 2.0),
         ("rotation_search_step", 0.0),
+        ("rotation_search_downsample", 0),
+        ("rotation_search_downsample", 3),  # does not divide 640
         ("turn_interpolation", "nearest"),
         ("peak_refinement", "sinc"),
     ],
