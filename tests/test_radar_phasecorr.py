@@ -30,6 +30,25 @@ def test_real_fft_matches_numpy_and_inverts():
         fft.forward(np.zeros((32, 32), np.float32))
 
 
+def test_copy_free_fft_path_matches_the_copying_one():
+    """forward_view / inverse_buffer / inverse_view (the angle search's hot
+    path) give what forward / inverse give; the views are the plans' own
+    buffers, overwritten by the next call."""
+    fft = RealFFT((32, 48))
+    rng = np.random.default_rng(5)
+    x, w = rng.random((32, 48)).astype(np.float32), rng.random((32, 48)).astype(np.float32)
+    reference = fft.forward(x)
+    expected_spectrum = fft.forward(x * w)
+    expected_surface = fft.inverse(cross_power(reference, expected_spectrum))
+    view = fft.forward_view(x, w)
+    assert np.allclose(view, expected_spectrum, atol=1e-4)
+    cp = cross_power(reference, view, out=fft.inverse_buffer)
+    assert cp is fft.inverse_buffer
+    assert np.allclose(fft.inverse_view(), expected_surface, atol=1e-5)
+    assert fft.forward_view(w) is view
+    assert not np.allclose(view, expected_spectrum, atol=1e-4)
+
+
 @pytest.mark.parametrize("shift", [(3, -5), (-7, 2), (0, 11)])
 def test_cross_power_peak_is_the_shift_of_b_against_a(shift):
     a = smooth_random_image(64, 2)

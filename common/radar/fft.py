@@ -54,6 +54,29 @@ class RealFFT:
             raise ValueError(f"FFT planned for shape {self.shape}, got {data.shape}")
         return self._forward(data.astype(np.float32, copy=False)).copy()
 
+    def forward_view(self, data: NDArray[np.floating], window: NDArray[np.floating] | None = None) -> NDArray[np.complex64]:
+        """Half spectrum of ``data * window`` without copies: the product is
+        written straight into the plan's input and the result is the plan's
+        own output buffer, overwritten by the next call. The hot path of the
+        angle search, which correlates several turned images per pair."""
+        if data.shape != self.shape:
+            raise ValueError(f"FFT planned for shape {self.shape}, got {data.shape}")
+        if window is None:
+            self._forward.input_array[...] = data
+        else:
+            np.multiply(data, window, out=self._forward.input_array)
+        return self._forward()
+
+    @property
+    def inverse_buffer(self) -> NDArray[np.complex64]:
+        """The inverse plan's input: fill it, then call :meth:`inverse_view`."""
+        return self._inverse.input_array
+
+    def inverse_view(self) -> NDArray[np.float32]:
+        """Inverse FFT of :attr:`inverse_buffer` (which it destroys), as the
+        plan's own output buffer, overwritten by the next call."""
+        return self._inverse()
+
     def inverse(self, spectrum: NDArray[np.complexfloating]) -> NDArray[np.float32]:
         """Real signal of a half spectrum (normalised as numpy's irfftn); a new array."""
         if spectrum.shape != self.spectrum_shape:

@@ -23,17 +23,25 @@ ComplexArray = NDArray[np.complexfloating]
 _EPS = 1e-12
 
 
-def cross_power(fa: ComplexArray, fb: ComplexArray, weight: FloatArray | None = None) -> NDArray[np.complex64]:
+def cross_power(
+    fa: ComplexArray, fb: ComplexArray, weight: FloatArray | None = None, out: NDArray[np.complex64] | None = None
+) -> NDArray[np.complex64]:
     """Phase-only cross-power spectrum of ``b`` against ``a``, optionally weighted.
 
     A weight that sums to the number of spectrum samples keeps the peak of a
-    perfect match at 1 (see :func:`spectrum_weight_norm`).
+    perfect match at 1 (see :func:`spectrum_weight_norm`). ``out`` (complex64,
+    the spectra's shape) receives the result in place, e.g. an inverse FFT
+    plan's input buffer.
     """
-    cp = fb * np.conj(fa)
-    cp /= np.abs(cp) + _EPS
+    if out is None:
+        out = np.empty(np.broadcast_shapes(fa.shape, fb.shape), np.complex64)
+    np.multiply(fb, np.conj(fa), out=out)
+    magnitude = np.abs(out)
+    magnitude += _EPS
+    np.divide(out, magnitude, out=out)
     if weight is not None:
-        cp *= weight
-    return cp.astype(np.complex64, copy=False)
+        np.multiply(out, weight, out=out)
+    return out
 
 
 def spectrum_weight_norm(weight: FloatArray, full_last_axis: int) -> float:

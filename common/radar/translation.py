@@ -64,7 +64,8 @@ class TranslationEstimator:
         """Peak of the phase correlation of the (turned-back) later image against
         the earlier spectrum: shift (rows, columns) in pixels and height, where
         1 means the two windowed images are the same up to the shift."""
-        cp = cross_power(earlier_spectrum, self.spectrum(later_turned), self._weight)
-        surface = self.fft.inverse(cp)
+        later = self.fft.forward_view(later_turned, self.window)
+        cross_power(earlier_spectrum, later, self._weight, out=self.fft.inverse_buffer)
+        surface = self.fft.inverse_view()
         peak = find_peak(surface, self.peak_refinement if refinement is None else refinement)
         return Peak(peak.shift, peak.height / self._norm)
