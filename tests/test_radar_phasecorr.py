@@ -4,11 +4,12 @@ rotation estimator and the image turn, on small synthetic signals."""
 from __future__ import annotations
 
 import numpy as np
+import pyfftw
 import pytest
 
 from fdrio.radar.fft import RealFFT
 from fdrio.radar.phasecorr import cross_power, disc_window, find_peak, gaussian_lowpass, spectrum_weight_norm
-from fdrio.radar.rotation import RotationEstimator, reddy_chatterji_highpass
+from fdrio.radar.rotation import RotationEstimator, linear_upsampling_spectrum, reddy_chatterji_highpass
 from fdrio.radar.translation import TranslationEstimator, turn_image
 
 
@@ -47,6 +48,22 @@ def test_copy_free_fft_path_matches_the_copying_one():
     assert np.allclose(fft.inverse_view(), expected_surface, atol=1e-5)
     assert fft.forward_view(w) is view
     assert not np.allclose(view, expected_spectrum, atol=1e-4)
+
+
+def test_fft_never_writes_into_the_callers_arrays():
+    """A pyfftw plan called with an aligned array adopts it as its input; a
+    later copy-free call must still not overwrite the caller's data, and the
+    inverse (which destroys its input) must not destroy the caller's spectrum."""
+    fft = RealFFT((32, 48))
+    aligned = pyfftw.empty_aligned((32, 48), dtype="float32")
+    aligned[...] = np.random.default_rng(7).random((32, 48))
+    keep = aligned.copy()
+    spectrum = fft.forward(aligned)
+    fft.forward_view(np.ones((32, 48), np.float32))
+    assert np.array_equal(aligned, keep)
+    spectrum_copy = spectrum.copy()
+    fft.inverse(spectrum)
+    assert np.array_equal(spectrum, spectrum_copy)
 
 
 @pytest.mark.parametrize("shift", [(3, -5), (-7, 2), (0, 11)])
@@ -112,3 +129,18 @@ def test_rotation_estimator_finds_a_large_turn_with_its_sign():
     angle, height = estimator.estimate(estimator.signature(fft.forward(image)), estimator.signature(fft.forward(later)))
     assert np.degrees(angle) == pytest.approx(12.0, abs=0.5)
     assert 0.0 < height <= 1.0 + 1e-6
+
+
+@pytest.mark.parametrize("factor, n_freq", [(4, 41), (4, 8), (1, 11), (3, 31)])
+def test_upsampling_in_the_spectrum_equals_interpolating_first(factor, n_freq):
+    """The signature's shortcut: the DFT of a circular signal upsampled by
+    linear interpolation, from the rfft of its base samples."""
+    n_base = 20
+    base = np.random.default_rng(6).random((3, n_base))
+    fine = np.arange(n_base * factor) / factor
+    upsampled = np.stack([np.interp(fine, np.arange(n_base + 1), np.append(row, row[0])) for row in base])
+    expected = np.fft.rfft(upsampled, axis=1)[:, :n_freq]
+    index, conjugate, kernel = linear_upsampling_spectrum(n_base, factor, n_freq)
+    folded = np.fft.rfft(base, axis=1)[:, index]
+    folded = np.where(conjugate, np.conj(folded), folded) * kernel
+    assert np.allclose(folded, expected, atol=1e-5)

@@ -7,7 +7,11 @@ call a plain execution. One thread is the default: the scan pipeline gets its
 parallelism from worker processes, not from threads inside one FFT.
 
 An :class:`RealFFT` object owns its aligned buffers and is not thread-safe;
-each worker process builds its own (plans do not pickle).
+each worker process builds its own (plans do not pickle). Data is always
+copied into the plans' own input arrays: calling a pyfftw plan with an array
+of the right alignment would make that array the plan's input from then on
+(and the inverse real FFT destroys its input), so a later copy-free call
+would overwrite the caller's data.
 """
 
 from __future__ import annotations
@@ -52,7 +56,8 @@ class RealFFT:
         """Half spectrum (last transformed axis 0..n/2) of ``data``; a new array."""
         if data.shape != self.shape:
             raise ValueError(f"FFT planned for shape {self.shape}, got {data.shape}")
-        return self._forward(data.astype(np.float32, copy=False)).copy()
+        self._forward.input_array[...] = data
+        return self._forward().copy()
 
     def forward_view(self, data: NDArray[np.floating], window: NDArray[np.floating] | None = None) -> NDArray[np.complex64]:
         """Half spectrum of ``data * window`` without copies: the product is
@@ -81,4 +86,5 @@ class RealFFT:
         """Real signal of a half spectrum (normalised as numpy's irfftn); a new array."""
         if spectrum.shape != self.spectrum_shape:
             raise ValueError(f"inverse FFT planned for spectrum shape {self.spectrum_shape}, got {spectrum.shape}")
-        return self._inverse(spectrum.astype(np.complex64, copy=False)).copy()
+        self._inverse.input_array[...] = spectrum
+        return self._inverse().copy()

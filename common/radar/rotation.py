@@ -59,6 +59,27 @@ def reddy_chatterji_highpass(shape: tuple[int, int]) -> NDArray[np.float32]:
     return ((1.0 - x) * (2.0 - x)).astype(np.float32)
 
 
+def linear_upsampling_spectrum(n_base: int, factor: int, n_freq: int) -> tuple[NDArray[np.intp], NDArray[np.bool_], NDArray[np.float32]]:
+    """How the first ``n_freq`` DFT bins of a circular signal upsampled by
+    ``factor`` with linear interpolation follow from the rfft of the
+    ``n_base`` base samples: bin ``k`` is base bin ``k mod n_base``
+    (conjugated where that lies in the upper half, the rfft keeping only the
+    lower one) times the DFT of the triangle kernel ``1 - |j| / factor``.
+
+    Why: upsampling is zero-insertion (the spectrum repeats ``factor`` times)
+    followed by that kernel, so the signature needs an FFT of the base
+    samples only - a quarter of the work at the paper's x4, and the same
+    numbers as interpolating first.
+    """
+    k = np.arange(n_freq)
+    folded = k % n_base
+    upper = folded > n_base // 2
+    index = np.where(upper, n_base - folded, folded)
+    j = np.arange(1, factor)
+    kernel = 1.0 + 2.0 * ((1.0 - j / factor)[None, :] * np.cos(2.0 * np.pi * np.outer(k, j) / (n_base * factor))).sum(axis=1)
+    return index.astype(np.intp), upper[None, :], kernel.astype(np.float32)[None, :]
+
+
 class RotationEstimator:
     """Per-image signature (polar magnitude, FFT along the angle axis) and the
     angle between two signatures. One per image size and configuration."""
@@ -86,14 +107,12 @@ class RotationEstimator:
         self._map_col = (r * np.cos(a)).astype(np.float32)
         self._map_row = (size // 2 + r * np.sin(a)).astype(np.float32)
         n_up = n_base * angular_upsample
-        pos = np.arange(n_up) / angular_upsample
-        self._up_i0 = np.floor(pos).astype(np.intp)
-        self._up_frac = (pos - self._up_i0).astype(np.float32)[None, :]
         self.n_angles = n_up
-        self._fft = RealFFT((radii.size, n_up), axes=(-1,), threads=fft_threads)
+        self._fft = RealFFT((radii.size, n_base), axes=(-1,), threads=fft_threads)
         self._line_fft = RealFFT((n_up,), axes=(-1,), threads=fft_threads)
         n_freq = n_up // 2 + 1
         self._keep = max(2, int(round(angular_cutoff * n_freq)))
+        self._base_index, self._conjugate, self._kernel = linear_upsampling_spectrum(n_base, angular_upsample, self._keep)
 
     def signature(self, image_spectrum: NDArray[np.complexfloating]) -> NDArray[np.complex64]:
         """FFT along the angle axis of the polar-warped (high-passed) magnitude of
@@ -103,10 +122,11 @@ class RotationEstimator:
             magnitude *= self._highpass
         shifted = np.fft.fftshift(magnitude, axes=0)
         polar = cv2.remap(shifted, self._map_col, self._map_row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        closed = np.concatenate((polar, polar[:, :1]), axis=1)
-        upsampled = closed[:, self._up_i0] * (1.0 - self._up_frac) + closed[:, self._up_i0 + 1] * self._up_frac
-        upsampled -= upsampled.mean(axis=1, keepdims=True)
-        return self._fft.forward(upsampled)[:, : self._keep].copy()
+        base = self._fft.forward(polar)[:, self._base_index]
+        np.conjugate(base, out=base, where=self._conjugate)
+        base *= self._kernel
+        base[:, 0] = 0.0  # the mean over the angles removed
+        return base
 
     def estimate(self, earlier: NDArray[np.complexfloating], later: NDArray[np.complexfloating]) -> tuple[float, float]:
         """(rotation in radians, counter-clockwise positive = the sensor turned
