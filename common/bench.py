@@ -132,7 +132,9 @@ def radar_configs() -> dict[str, RadarConfig]:
 def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: float = OXFORD.cart_resolution) -> list[Timing]:
     """Per-stage times of the radar front end, per configuration: polar->cart,
     prepare (windowed FFTs, rotation signature, search images), rotation,
-    translation, and their sum (one prepare and one registration per scan).
+    translation, register (what a pair costs: rotation + translation, except
+    that with the angle search the translation peak comes from the search's
+    own trials) and the total per scan (polar->cart + prepare + register).
     Repetitions cycle through the consecutive pairs of ``scans``."""
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
@@ -152,14 +154,13 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
             "prepare": lambda: front_end.prepare_image(next(prepared_it).image, 0.0, 0.0),
             "rotation": lambda: front_end.rotation(*next(pair_it)),
             "translation": lambda: front_end.translation(*next(turned_it)),
+            "register": lambda: front_end.register(*next(pair_it)),
         }
-        timed = []
-        for stage, fn in stages.items():
-            wall, cpu = _timed(fn, repeats)
-            timed.append(Timing("radar", name, stage, wall, cpu))
-        out.extend(timed)
-        total_wall = tuple(np.sum([t.wall_ms for t in timed], axis=0))
-        total_cpu = tuple(np.sum([t.cpu_ms for t in timed], axis=0))
+        timed = {stage: Timing("radar", name, stage, *_timed(fn, repeats)) for stage, fn in stages.items()}
+        out.extend(timed.values())
+        per_scan = [timed[s] for s in ("polar->cart", "prepare", "register")]
+        total_wall = tuple(np.sum([t.wall_ms for t in per_scan], axis=0))
+        total_cpu = tuple(np.sum([t.cpu_ms for t in per_scan], axis=0))
         out.append(Timing("radar", name, "total per scan", total_wall, total_cpu))
     return out
 

@@ -12,7 +12,7 @@ import pytest
 
 from fdrio.cli import main
 
-RADAR_STAGES = ("polar->cart", "prepare", "rotation", "translation", "total per scan")
+RADAR_STAGES = ("polar->cart", "prepare", "rotation", "translation", "register", "total per scan")
 NUMBER = r"\d+(\.\d+)?(e-?\d+)?"
 
 

@@ -141,6 +141,18 @@ def test_real_oxford_pairs_match_ground_truth(refined, scans, truth):
     assert yaw_err.max() < 0.5
 
 
+def test_registration_takes_the_search_trials_peak_as_a_fresh_correlation_would(refined, scans):
+    """With the angle search, register() interpolates the translation peak
+    from the search's last three trials instead of correlating once more: it
+    must agree with a fresh correlation at the final angle."""
+    for a, b in zip(scans, scans[1:3]):
+        pa, pb = refined.prepare(a), refined.prepare(b)
+        r = refined.register(pa, pb)
+        fresh = refined.translation(pa, pb, r.dyaw)
+        assert abs(r.dx / RES - fresh.shift[0]) < 0.01 and abs(r.dy / RES - fresh.shift[1]) < 0.01
+        assert r.quality == pytest.approx(fresh.height, rel=0.01)
+
+
 def test_real_pairs_signs(refined, scans):
     """Driving forward gives dx > 0, the left turn of the ground truth dyaw > 0."""
     a, b = refined.prepare(scans[0]), refined.prepare(scans[1])

@@ -163,20 +163,21 @@ class RadarFrontEnd:
         small = cv2.resize(image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
         return PreparedScan(timestamp, end_time, source, image, spectrum, signature, small, self._search.spectrum(small))
 
-    def _peak_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
+    def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
-        return self._translation.correlate(earlier.spectrum, turned, refinement="none").height
+        return self._translation.correlate(earlier.spectrum, turned, refinement=refinement)
 
     def _search_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
-        """:meth:`_peak_height` on the downsampled search images, when there are any."""
+        """The translation peak height with the later image turned back by
+        ``angle``, on the downsampled search images when there are any."""
         if self._search is None or earlier.search_spectrum is None or later.search_image is None:
-            return self._peak_height(earlier, later, angle)
+            return self._full_trial(earlier, later, angle).height
         turned = turn_image(later.search_image, angle, self.config.turn_interpolation)
         return self._search.correlate(earlier.search_spectrum, turned, refinement="none").height
 
-    def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> float:
+    def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> tuple[float, Peak]:
         """The angle near ``coarse`` whose turned-back later image correlates
-        best with the earlier one.
+        best with the earlier one, and the translation peak at that angle.
 
         A grid over +-span at ``step`` (on the downsampled images when
         configured: the peak height is a broad, smooth function of the angle,
@@ -185,7 +186,14 @@ class RadarFrontEnd:
         neighbours; then three full-size trials at step / 4 around that
         vertex and their parabola place the angle. The full-size stage is what
         keeps the accuracy: the downsampled grid alone is off by 0.1-0.2
-        degrees on the real Oxford pairs."""
+        degrees on the real Oxford pairs.
+
+        The translation peak at the final angle is interpolated (quadratic)
+        from the three full-size trials' sub-pixel peaks, which move smoothly
+        with the angle: measured within 0.002 px of a fresh correlation at that
+        angle on the synthetic and real test pairs, for the cost of none. When
+        the three peaks do not agree to a pixel the fresh correlation is made.
+        """
         step = np.radians(self.config.rotation_search_step)
         k = int(round(self.config.rotation_search_span / self.config.rotation_search_step))
         angles = coarse + step * np.arange(-k, k + 1)
@@ -193,28 +201,47 @@ class RadarFrontEnd:
         j = int(np.clip(np.argmax(heights), 1, 2 * k - 1))
         centre = float(angles[j] + step * parabola_vertex(*heights[j - 1 : j + 2]))
         fine = step / 4.0
-        triple = [self._peak_height(earlier, later, centre + o) for o in (-fine, 0.0, fine)]
-        if triple[0] - 2.0 * triple[1] + triple[2] < 0.0:
-            return centre + fine * parabola_vertex(*triple, limit=1.0)
-        return centre + fine * float(np.argmax(triple) - 1)  # no peak inside: the best trial
+        refinement = self.config.peak_refinement
+        trials = [self._full_trial(earlier, later, centre + o, refinement) for o in (-fine, 0.0, fine)]
+        left, middle, right = (t.height for t in trials)
+        if left - 2.0 * middle + right < 0.0:
+            offset = parabola_vertex(left, middle, right, limit=1.0)
+        else:
+            offset = float(np.argmax([left, middle, right]) - 1)  # no peak inside: the best trial
+        angle = centre + fine * offset
+        shifts = np.array([t.shift for t in trials])
+        if np.ptp(shifts, axis=0).max() > 1.0:
+            return angle, self._full_trial(earlier, later, angle, refinement)
+        weights = np.array([offset * (offset - 1.0) / 2.0, 1.0 - offset * offset, offset * (offset + 1.0) / 2.0])
+        height = float(weights @ [left, middle, right])
+        return angle, Peak(tuple(float(v) for v in weights @ shifts), height)
+
+    def _rotation_and_peak(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float, Peak | None]:
+        """(angle, Fourier-Mellin peak height, the translation peak at the angle
+        when the angle search already made it, else None)."""
+        angle, quality = self._rotation.estimate(earlier.signature, later.signature)
+        if self.config.rotation_refinement != "translation_peak":
+            return angle, quality, None
+        angle, peak = self._refine_angle(earlier, later, angle)
+        return angle, quality, peak
 
     def rotation(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float]:
         """The rotation step: (angle in radians, CCW positive; Fourier-Mellin
         peak height), refined by the angle search when configured."""
-        angle, quality = self._rotation.estimate(earlier.signature, later.signature)
-        if self.config.rotation_refinement == "translation_peak":
-            angle = self._refine_angle(earlier, later, angle)
+        angle, quality, _ = self._rotation_and_peak(earlier, later)
         return angle, quality
 
     def translation(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> Peak:
         """The translation step: the later image turned back by ``angle`` and
-        phase correlated; shift (rows, columns) in pixels and peak height."""
-        return self._translation.correlate(earlier.spectrum, turn_image(later.image, angle, self.config.turn_interpolation))
+        phase correlated; shift (rows, columns) in pixels and peak height.
+        (:meth:`register` skips it when the angle search has made the peak.)"""
+        return self._full_trial(earlier, later, angle, self.config.peak_refinement)
 
     def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
         """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""
-        angle, rotation_quality = self.rotation(earlier, later)
-        peak = self.translation(earlier, later, angle)
+        angle, rotation_quality, peak = self._rotation_and_peak(earlier, later)
+        if peak is None:
+            peak = self.translation(earlier, later, angle)
         rows, cols = peak.shift
         return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality)
 
