@@ -223,7 +223,9 @@ def bench_sequence(path: Path, workers: int = 1) -> list[dict]:
     rows = []
     for preset in ("paper", "refined"):
         reader = open_sequence(path)
+        cpu0 = time.process_time()
         result = run_offline(reader, apply_preset(FdrioConfig(), preset), workers=workers, progress=False)
+        cpu = time.process_time() - cpu0 if workers == 1 else float("nan")  # worker processes' CPU is not ours
         times = result.times
         rows.append(
             {
@@ -235,6 +237,7 @@ def bench_sequence(path: Path, workers: int = 1) -> list[dict]:
                 "wall_s": times.wall,
                 "scans_per_s": result.radar_hz,
                 "ms_per_scan": 1e3 * times.wall / result.n_scans if result.n_scans else float("nan"),
+                "cpu_ms_per_scan": 1e3 * cpu / result.n_scans if result.n_scans else float("nan"),
                 "load_and_prepare_s": times.load_and_prepare,
                 "register_s": times.register,
                 "fusion_s": times.fusion,
@@ -283,7 +286,10 @@ def markdown(report: dict) -> str:
             lines.append(f"| {stage} | {' | '.join(cells)} |")
     if report["sequence"]:
         lines += ["", f"## End to end (run_offline, {report['sequence'][0]['sequence']})", "",
-                  "| config | workers | scans | wall s | scans/s | ms/scan |", "|---|---|---|---|---|---|"]
+                  "| config | workers | scans | wall s | scans/s | ms/scan | CPU ms/scan |", "|---|---|---|---|---|---|---|"]
         for r in report["sequence"]:
-            lines.append(f"| {r['config']} | {r['workers']} | {r['scans']} | {r['wall_s']:.2f} | {r['scans_per_s']:.2f} | {r['ms_per_scan']:.1f} |")
+            lines.append(
+                f"| {r['config']} | {r['workers']} | {r['scans']} | {r['wall_s']:.2f} | {r['scans_per_s']:.2f} "
+                f"| {r['ms_per_scan']:.1f} | {r['cpu_ms_per_scan']:.1f} |"
+            )
     return "\n".join(lines) + "\n"
