@@ -1,6 +1,8 @@
 """Radar front-end figures for development: per-stage timings (the same as
 ``fdrio bench``, which owns that code in :mod:`fdrio.bench`) and, with
-``--oxford``, the accuracy of each trap fix on the real Oxford pairs.
+``--oxford``, the accuracy of each trap fix on the real Oxford pairs and the
+diagnosis of their translation error (range resolution, bin centre, image
+resolution, cross-power weighting, motion distortion, image regions).
 
 Why the accuracy part stays here: it needs a real Oxford folder with ground
 truth, and it compares intermediate configurations that only matter while
@@ -14,13 +16,17 @@ import csv
 import dataclasses
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from fdrio.bench import bench_radar
 from fdrio.config import RadarConfig
 from fdrio.datasets.constants import BOREAS_OLD
+from fdrio.datasets.base import RadarScan
 from fdrio.datasets.oxford import OxfordReader, frd_to_flu
-from fdrio.radar.odometry import RadarFrontEnd, refined_radar_config
+from fdrio.radar.odometry import RadarFrontEnd, build_window, refined_radar_config
+from fdrio.radar.polar import azimuth_row_lookup, pixel_coordinates
+from fdrio.radar.translation import TranslationEstimator, turn_image
 
 
 def accuracy_configs() -> dict[str, RadarConfig]:
@@ -42,8 +48,7 @@ def oxford_pair_errors(root: str | Path, resolution: float = BOREAS_OLD.cart_res
     ``radar_odometry.csv`` (converted to FLU), and their medians."""
     root = Path(root)
     scans = list(OxfordReader(root).scans())
-    with open(root / "radar_odometry.csv") as f:
-        truth = [frd_to_flu(float(r["x"]), float(r["y"]), float(r["yaw"])) for r in csv.DictReader(f)]
+    truth = _truth(root)
     rows = []
     for name, config in accuracy_configs().items():
         front_end = RadarFrontEnd(config, resolution)
@@ -65,6 +70,88 @@ def oxford_pair_errors(root: str | Path, resolution: float = BOREAS_OLD.cart_res
     return rows
 
 
+def _truth(root: Path) -> list[tuple[float, float, float]]:
+    with open(root / "radar_odometry.csv") as f:
+        return [frd_to_flu(float(r["x"]), float(r["y"]), float(r["yaw"])) for r in csv.DictReader(f)]
+
+
+def motion_compensated_image(scan: RadarScan, velocity: tuple[float, float, float], size: int, resolution: float) -> np.ndarray:
+    """The scan's cartesian image with every azimuth moved to the pose at the
+    scan time, for a constant body velocity (vx, vy, wz) over the sweep (each
+    pixel's azimuth time found by two fixed-point steps)."""
+    vx, vy, wz = velocity
+    x, y_right = pixel_coordinates(size, resolution)
+    y = -y_right
+    rows = np.arange(scan.n_azimuths, dtype=np.float64)
+    v = azimuth_row_lookup(scan.azimuths, np.mod(np.arctan2(y_right, x), 2.0 * np.pi))
+    for _ in range(2):
+        dt = np.interp(np.clip(v - 1.0, 0, scan.n_azimuths - 1), rows, scan.azimuth_times) - scan.timestamp
+        c, s = np.cos(wz * dt), np.sin(wz * dt)
+        px, py = x - vx * dt, y - vy * dt
+        xs, ys = c * px + s * py, -s * px + c * py
+        v = azimuth_row_lookup(scan.azimuths, np.mod(np.arctan2(-ys, xs), 2.0 * np.pi))
+    u = np.maximum((np.hypot(xs, ys) - scan.range_offset) / scan.range_resolution, 0.0).astype(np.float32)
+    power = scan.power.astype(np.float32) / 255.0
+    padded = np.concatenate((power[-1:], power, power[:1]), axis=0)
+    return cv2.remap(padded, u, v.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
+def translation_diagnostics(root: str | Path) -> list[dict]:
+    """Signed length error of every Oxford pair (m) under the variants that
+    could explain it, with the refined configuration: a scale error moves all
+    pairs alike, a pixel-level one changes with the image resolution, motion
+    distortion goes away with per-azimuth compensation, a moving object shows
+    in one image region only."""
+    root = Path(root)
+    scans = list(OxfordReader(root).scans())
+    truth = _truth(root)
+    length = np.hypot(*np.array(truth)[:, :2].T)
+    dts = [b.timestamp - a.timestamp for a, b in zip(scans, scans[1:])]
+    pair_velocity = [np.array(m) / dt for m, dt in zip(truth, dts)]
+    velocity = [np.mean(pair_velocity[max(k - 1, 0) : k + 1], axis=0) for k in range(len(scans))]
+    base = refined_radar_config()
+
+    def row(name: str, measured: list[float]) -> dict:
+        err = np.array(measured) - length
+        return {
+            "variant": name,
+            "error_m": err.tolist(),
+            "error_percent": (100.0 * err / length).tolist(),
+            "median_abs_percent": float(100.0 * np.median(np.abs(err) / length)),
+            "total_percent": float(100.0 * (np.sum(measured) / length.sum() - 1.0)),
+        }
+
+    def registered(config: RadarConfig, resolution: float, images: list[np.ndarray] | None = None) -> list[float]:
+        fe = RadarFrontEnd(config, resolution)
+        images = images if images is not None else [fe.cartesian(s) for s in scans]
+        prepared = [fe.prepare_image(im, s.timestamp, s.timestamp) for im, s in zip(images, scans)]
+        return [float(np.hypot(r.dx, r.dy)) for r in (fe.register(a, b) for a, b in zip(prepared, prepared[1:]))]
+
+    res = BOREAS_OLD.cart_resolution
+    fe = RadarFrontEnd(base, res)
+    rows = [row("refined (SDK: 0.0432 m bins at i * res)", registered(base, res))]
+    for name, bin_res, offset in (("range resolution 0.0438 (dataset paper)", 0.0438, 0.0), ("SDK bin centre (i + 0.5) * 0.0432", 0.0432, 0.0216)):
+        images = [fe.cartesian(dataclasses.replace(s, range_resolution=bin_res, range_offset=offset)) for s in scans]
+        rows.append(row(name, registered(base, res, images)))
+    for size, cart in ((1280, res / 2.0), (320, res * 2.0)):
+        rows.append(row(f"image {size} px at {cart:.4f} m/px", registered(dataclasses.replace(base, image_size=size), cart)))
+    rows.append(row("no Gaussian cross-power weighting", registered(dataclasses.replace(base, correlation_lowpass=0.0), res)))
+    compensated = [motion_compensated_image(s, tuple(v), base.image_size, res) for s, v in zip(scans, velocity)]
+    rows.append(row("motion-compensated with the true velocities", registered(base, res, compensated)))
+    images = [fe.cartesian(s) for s in scans]
+    x, y_right = pixel_coordinates(base.image_size, res)
+    window = build_window(base, base.image_size, res)
+    for name, mask in (("region front", x > 0), ("region back", x < 0), ("region left", y_right < 0), ("region right", y_right > 0)):
+        soft = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 8.0)
+        estimator = TranslationEstimator(base.image_size, window * soft, lowpass=base.correlation_lowpass, peak_refinement=base.peak_refinement)
+        along = []
+        for k, (dx, dy, dyaw) in enumerate(truth):  # yaw from the truth: the translation alone
+            peak = estimator.correlate(estimator.spectrum(images[k]), turn_image(images[k + 1], dyaw, base.turn_interpolation))
+            along.append(float(np.hypot(peak.shift[0] * res, peak.shift[1] * res)))
+        rows.append(row(f"{name} (true yaw)", along))
+    return rows
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
@@ -80,4 +167,11 @@ if __name__ == "__main__":
                 f" (median |.| {row['median_abs_yaw_error_deg']:.3f})"
                 f"  trans err % {' '.join(f'{100 * v:.1f}' for v in row['translation_error_fraction'])}"
                 f" (median {row['median_translation_error_percent']:.1f})"
+            )
+        print("translation diagnosis (refined config): signed length error per pair, m and %; median |%|; error of the summed length")
+        for row in translation_diagnostics(args.oxford):
+            print(
+                f"{row['variant']:46s} m {' '.join(f'{v:+.3f}' for v in row['error_m'])}"
+                f"  % {' '.join(f'{v:+.1f}' for v in row['error_percent'])}"
+                f"  median {row['median_abs_percent']:.2f}  total {row['total_percent']:+.2f}"
             )
