@@ -17,8 +17,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
 import cv2
+import numpy as np
 from numpy.typing import NDArray
 
 from ..config import RadarConfig
