@@ -36,14 +36,21 @@ fi
 COMPOSE+=(--project-name fdrio-smoke)
 
 TIMES=()
-stage() {  # stage NAME COMMAND...: run it, record its duration
-    local name="$1" start=$SECONDS
+CURRENT=""
+STARTED=0
+stage() {  # stage NAME COMMAND...: run it (errexit applies inside), record its duration
+    CURRENT="$1" STARTED=$SECONDS
     shift
-    echo "== compose-smoke: $name"
+    echo "== compose-smoke: $CURRENT"
     "$@"
-    TIMES+=("$(printf '%-22s %4d s' "$name" $((SECONDS - start)))")
+    TIMES+=("$(printf '%-22s %4d s' "$CURRENT" $((SECONDS - STARTED)))")
+    CURRENT=""
 }
 report() {
+    local status=$?
+    if [[ -n "$CURRENT" ]]; then
+        TIMES+=("$(printf '%-22s %4d s  FAILED (exit %d)' "$CURRENT" $((SECONDS - STARTED)) "$status")")
+    fi
     echo "== compose-smoke: stage times"
     printf '  %s\n' "${TIMES[@]}"
 }
@@ -140,6 +147,6 @@ EOF
 stage "base image" build_base
 stage "wheelhouse" scripts/build-wheelhouse.sh
 stage "image build" build_image
-stage "compose up (demo)" run_compose
+stage "compose up (${FDRIO_SEQUENCE:-demo})" run_compose
 stage "MCAP check" check_mcap
 echo "== compose-smoke: OK"
