@@ -103,6 +103,12 @@ class KalmanConfig:
     gyro_bias: float = 0.0
     #: estimate the gyro bias on line instead of using ``gyro_bias``
     estimate_gyro_bias: bool = False
+    #: zero-rate update: when a radar measurement says the vehicle is slower
+    #: than this (m/s), the yaw rate is also measured as exactly zero, which
+    #: makes the gyro bias observable at every stop (0 = off, the paper)
+    stationary_speed: float = 0.0
+    #: standard deviation of that zero yaw-rate pseudo-measurement, rad/s
+    stationary_rate_noise: float = 0.001
     #: scale the radar measurement noise by the correlation peak quality
     adaptive_radar_noise: bool = False
     #: fuse the radar velocity measurements (off for the IMU-only ablation)
@@ -112,7 +118,7 @@ class KalmanConfig:
     #: process noise spectral densities for [vx, vy, wz, ax, ay]
     process_noise: tuple[float, float, float, float, float] = (0.5, 0.5, 0.05, 2.0, 2.0)
     #: radar measurement noise standard deviations for (vx, vy, wz)
-    radar_noise: tuple[float, float, float] = (0.25, 0.25, 0.05)
+    radar_noise: tuple[float, float, float] = (0.1, 0.1, 0.2)
     #: IMU measurement noise standard deviations for (wz, ax, ay)
     imu_noise: tuple[float, float, float] = (0.01, 0.3, 0.3)
     #: initial state standard deviations

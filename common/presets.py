@@ -19,8 +19,17 @@ def _paper(config: FdrioConfig) -> FdrioConfig:
 
 
 def _refined(config: FdrioConfig) -> FdrioConfig:
+    """The small-angle and sub-pixel fixes of the radar front end; a gyro bias
+    estimated on line (a 6th state), made observable at every stop by the
+    zero-rate update; the rotating-frame term that keeps the centripetal
+    acceleration out of the lateral velocity."""
     config.radar = refined_radar_config(config.radar)
-    config.kalman = dataclasses.replace(config.kalman, estimate_gyro_bias=True)
+    config.kalman = dataclasses.replace(
+        config.kalman,
+        estimate_gyro_bias=True,
+        stationary_speed=0.05,
+        rotating_frame=True,
+    )
     return config
 
 

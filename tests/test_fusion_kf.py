@@ -139,7 +139,8 @@ def test_quality_noise_scale_mapping():
 
 def test_adaptive_radar_noise_trusts_a_weak_peak_less():
     def step(adaptive: bool, last_quality: float) -> float:
-        kf = FusionFilter(KalmanConfig(adaptive_radar_noise=adaptive), t0=0.0)
+        # a noisy radar, so that the gain has room to fall with the quality
+        kf = FusionFilter(KalmanConfig(adaptive_radar_noise=adaptive, radar_noise=(0.25, 0.25, 0.05)), t0=0.0)
         for k in range(4):
             kf.process_radar(0.25 * k, 5.0, 0.0, 0.0, quality=0.8)
         before = kf.state[0]
@@ -163,3 +164,26 @@ def test_paper_configuration_keeps_five_states():
     assert kf._kf.dim_x == 5  # noqa: SLF001 - the paper's filter, not a 6-state one
     assert np.isnan(kf.time)
     assert dataclasses.asdict(KalmanConfig())["rotating_frame"] is False
+
+
+def test_zero_rate_update_learns_the_gyro_bias_at_a_stop_despite_a_biased_radar_yaw():
+    """Standing still, the radar's yaw rate is ignored in favour of the exact
+    zero: the bias comes out right even when the radar's yaw reading is off."""
+    bias = 0.004
+    radar_yaw_error = 0.01
+    base = KalmanConfig(estimate_gyro_bias=True, gyro_bias_initial_std=0.01)
+    with_stop = FusionFilter(dataclasses.replace(base, stationary_speed=0.05), t0=0.0)
+    without = FusionFilter(base, t0=0.0)
+    for kf in (with_stop, without):
+        run_constant_motion(kf, 10.0, radar=(0.0, 0.0, radar_yaw_error), imu=(bias, 0.0, 0.0))
+    assert with_stop.gyro_bias == pytest.approx(bias, abs=2e-4)
+    assert abs(without.gyro_bias - bias) > 3e-3  # pulled by the radar's error
+    assert abs(with_stop.state[2]) < 2e-4
+
+
+def test_zero_rate_update_stays_out_of_the_way_while_moving():
+    moving = FusionFilter(KalmanConfig(stationary_speed=0.05), t0=0.0)
+    plain = FusionFilter(KalmanConfig(), t0=0.0)
+    for kf in (moving, plain):
+        run_constant_motion(kf, 5.0, radar=(5.0, 0.0, 0.1), imu=(0.1, 0.0, 0.0))
+    np.testing.assert_array_equal(moving.state, plain.state)

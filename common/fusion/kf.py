@@ -48,6 +48,11 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
   units): a typical scan keeps the configured noise, a scan with half the
   usual peak gets twice the standard deviation; the clip keeps one freak peak
   from freezing or ignoring the radar.
+* ``stationary_speed`` (zero-rate update): a radar measurement slower than
+  this also measures ``wz = 0`` with ``stationary_rate_noise``. A standing
+  vehicle does not turn, whatever the gyro says; with ``estimate_gyro_bias``
+  this makes the bias observable at every stop from the gyro alone, instead
+  of from the moving radar's yaw, which motion distortion biases.
 * ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
   (``dvx/dt = ax + wz vy``, ``dvy/dt = ay - wz vx``); an accelerometer in a
   turn measures the centripetal acceleration, which the paper's model would
@@ -102,6 +107,8 @@ class FusionFilter:
             self._h_imu[0, BIAS] = 1.0
         self._r_radar = np.diag(np.square(config.radar_noise))
         self._r_imu = np.diag(np.square(config.imu_noise))
+        self._h_stationary = _selector((WZ,), dim_x)
+        self._r_stationary = np.array([[config.stationary_rate_noise**2]])
         self._time = t0
         self._quality_sum = 0.0
         self._quality_count = 0
@@ -140,6 +147,8 @@ class FusionFilter:
         peak figure, used only with ``adaptive_radar_noise``."""
         self._predict_to(t)
         self._kf.update(np.array([[vx], [vy], [wz]]), R=self._radar_noise(quality), H=self._h_radar)
+        if np.hypot(vx, vy) < self._config.stationary_speed:
+            self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)
 
     # -- model ----------------------------------------------------------
     def transition(self, dt: float) -> FloatArray:
