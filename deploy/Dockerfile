@@ -25,7 +25,8 @@ RUN python3 -m venv /opt/venv \
 
 # --- fdrio itself, built from the source into a wheel ----------------------
 FROM deps AS build
-COPY pyproject.toml /src/
+# README.md* : the long description, when the checkout has one (no error when absent)
+COPY pyproject.toml README.md* /src/
 COPY common/ /src/common/
 COPY services/ /src/services/
 RUN /opt/venv/bin/pip wheel --no-index --find-links /wheels --no-deps --wheel-dir /dist /src
