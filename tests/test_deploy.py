@@ -99,6 +99,21 @@ def test_compose_settings_come_from_fdrio_environment_variables():
     assert re.search(r"/srv/drives:/data:ro|read_only: true", custom)
 
 
+def test_compose_variables_are_passed_in_and_documented():
+    """Every variable a container command reads ($$X) is set in the services'
+    environment, and every FDRIO_* setting of the file is in the guide's table."""
+    text = COMPOSE_FILE.read_text()
+    environment = text[text.index("  environment:\n"):text.index("  volumes:\n")]
+    passed = set(re.findall(r"^\s+(\w+):", environment, re.M))
+    read = set(re.findall(r"\$\$\{?([A-Z_]+)", text))
+    assert read and read <= passed, sorted(read - passed)
+    settings = set(re.findall(r"\$\{(FDRIO_\w+)", text))
+    guide = (ROOT / "deploy" / "DEPLOY.md").read_text()
+    documented = set(re.findall(r"^\| `(FDRIO_\w+)`(?:, `(FDRIO_\w+)`)?", guide, re.M))
+    documented_names = {name for pair in documented for name in pair if name}
+    assert settings == documented_names, (sorted(settings - documented_names), sorted(documented_names - settings))
+
+
 # --- Zenoh configurations -----------------------------------------------------
 
 def _json_list(text: str) -> list[str]:
