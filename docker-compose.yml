@@ -32,6 +32,12 @@ x-fdrio: &fdrio
   user: "${FDRIO_UID:-0}:${FDRIO_GID:-0}"
   restart: "no"
   init: true
+  # Least privilege: nothing but the volumes and /tmp is writable, no
+  # capabilities, no privilege gain (the services need none of them).
+  read_only: true
+  tmpfs: [/tmp]
+  cap_drop: [ALL]
+  security_opt: ["no-new-privileges:true"]
   stop_grace_period: 20s
   environment:
     FDRIO_VEHICLE: ${FDRIO_VEHICLE:-demo}
