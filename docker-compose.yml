@@ -11,7 +11,7 @@
 #   FDRIO_MODE      delivery: lossless (evaluation) or live (real sensors)  (lossless)
 #   FDRIO_VEHICLE   key namespace fdrio/<vehicle>/... and log file prefix   (demo)
 #   FDRIO_LOGS      host folder for the MCAP logs                           (./logs)
-#   FDRIO_CONFIG    host fdrio TOML file (empty file = the paper's defaults) (/dev/null)
+#   FDRIO_CONFIG    host fdrio TOML file; /dev/null = the paper's settings (./deploy/fdrio.toml: refined preset)
 #   FDRIO_UID/GID   user the services run as (own the logs as yourself)     (0/0)
 #   FDRIO_IMAGE, FDRIO_BASE_IMAGE  image tag and the base it is built from
 #
@@ -47,7 +47,7 @@ x-fdrio: &fdrio
   volumes:
     - ${FDRIO_DATA:-./data}:/data:ro
     - ${FDRIO_LOGS:-./logs}:/logs
-    - ${FDRIO_CONFIG:-/dev/null}:/etc/fdrio/fdrio.toml:ro
+    - ${FDRIO_CONFIG:-./deploy/fdrio.toml}:/etc/fdrio/fdrio.toml:ro
     # the simulated demo sequence, made on the first start and kept
     - fdrio-cache:/var/cache/fdrio
 

@@ -186,8 +186,18 @@ def _apply(section: Any, values: dict[str, Any], where: str) -> None:
 
 def config_from_dict(data: dict[str, Any], where: str = "config", base: FdrioConfig | None = None) -> FdrioConfig:
     """Build a configuration from nested dicts (a parsed TOML file) over
-    ``base`` (default: the paper's configuration)."""
+    ``base`` (default: the paper's configuration). A top-level
+    ``preset = "NAME"`` starts from that named preset instead."""
     config = copy.deepcopy(base) if base is not None else FdrioConfig()
+    data = dict(data)
+    preset = data.pop("preset", None)
+    if preset is not None:
+        from .presets import apply_preset  # lazily: the presets import the radar front end
+
+        try:
+            config = apply_preset(config, str(preset))
+        except ValueError as err:
+            raise ConfigError(f"{where}: {err}") from None
     sections = {f.name for f in dataclasses.fields(config)}
     for name, values in data.items():
         if name not in sections:
@@ -212,6 +222,30 @@ def load_config(path: str | Path | None, base: FdrioConfig | None = None) -> Fdr
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     return config_from_dict(data, str(path), base)
+
+
+def to_toml(config: FdrioConfig) -> str:
+    """The whole configuration as a TOML file that :func:`load_config` reads
+    back to the same values (saved beside a run, handed to the services)."""
+
+    def value(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (tuple, list)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return repr(v)
+
+    lines: list[str] = []
+    for section in dataclasses.fields(config):
+        lines.append(f"[{section.name}]")
+        for f in dataclasses.fields(getattr(config, section.name)):
+            v = getattr(getattr(config, section.name), f.name)
+            if v is not None:
+                lines.append(f"{f.name} = {value(v)}")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def validate(config: FdrioConfig) -> None:

@@ -1,8 +1,9 @@
 """``fdrio demo``: the main job on the built-in default data.
 
 Simulates the default sequence once (Boreas layout, procedural route; cached
-under ``$FDRIO_CACHE`` or ``~/.cache/fdrio``), runs FD-RIO on it, evaluates
-it against the simulator's ground truth and prints the metrics table.
+under ``$FDRIO_CACHE`` or ``~/.cache/fdrio``), runs FD-RIO on it with the
+refined preset (``--preset paper`` for the paper's exact configuration),
+evaluates it against the simulator's ground truth and prints the metrics table.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ._common import add_config_arguments, config_from_args
 DEMO_VERSION = 1
 DEMO_SEED = 7
 DEMO_FORMAT = "boreas"
+DEMO_PRESET = "refined"
 
 
 def cache_root() -> Path:
@@ -58,6 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_config_arguments(parser)
+    # the showcase runs the best measured configuration; --preset paper runs the paper's
+    parser.set_defaults(preset=DEMO_PRESET)
     parser.add_argument("--out", type=Path, default=Path("runs") / "demo", help="output folder (default: runs/demo)")
     parser.add_argument("--workers", type=int, help="scan-loading processes (default: one per CPU)")
     parser.set_defaults(func=run)

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import load_config
+from ..config import to_toml
+from ._common import add_config_arguments, config_from_args
 from .service import with_stream_overrides
 
 
@@ -22,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("up", help="run the four streaming services on loopback for one sequence")
     parser.add_argument("path", type=Path, nargs="?", default=None, help="sequence folder (default: the built-in demo sequence)")
     parser.add_argument("--out", type=Path, default=Path("logs"), help="folder for the MCAP log and the service logs (default: logs)")
-    parser.add_argument("--config", type=Path, default=None, help="fdrio TOML configuration (default: the paper's)")
+    add_config_arguments(parser)
     parser.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed (default: stream.rate)")
     parser.add_argument("--mode", choices=("lossless", "live"), default=None, help="delivery mode (default: stream.mode)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
@@ -42,17 +43,19 @@ def _print_metrics(mcap: Path, sequence: Path) -> None:
     from ..evaluation.kitti import EvaluationError, evaluate_trajectory
     from ..geometry import interpolate_poses
     from ..mcaplog import read_poses
+    from .run import default_step
 
     poses = read_poses(mcap)
     print(f"poses in the log: {len(poses)}")
-    gt = open_sequence(sequence).ground_truth()
+    reader = open_sequence(sequence)
+    gt = reader.ground_truth()
     if gt is None:
         print("no ground truth: no metrics")
         return
     x, y, _ = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, poses.t[-1:])
     print(f"end-point error: {float(np.hypot(poses.x[-1] - x[0], poses.y[-1] - y[0])):.2f} m")
     try:
-        metrics = evaluate_trajectory(gt, poses, name=sequence.name)
+        metrics = evaluate_trajectory(gt, poses, step=default_step(reader.format_name), name=sequence.name)
     except EvaluationError as err:
         print(f"no KITTI metrics: {err}")
         return
@@ -65,9 +68,13 @@ def _print_metrics(mcap: Path, sequence: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..services.launcher import launch
 
-    config = with_stream_overrides(load_config(args.config), rate=args.rate, mode=args.mode)
+    config = with_stream_overrides(config_from_args(args), rate=args.rate, mode=args.mode)
     sequence = args.path if args.path is not None else _default_sequence()
-    result = launch(sequence, args.out, config, config_path=args.config, timeout=args.timeout)
+    # the services read the resolved configuration (preset + file + options), kept beside the log
+    args.out.mkdir(parents=True, exist_ok=True)
+    resolved = args.out / "config.toml"
+    resolved.write_text(to_toml(config))
+    result = launch(sequence, args.out, config, config_path=resolved, timeout=args.timeout)
     for name, counts in sorted(result.status.items()):
         print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     if not result.ok:
