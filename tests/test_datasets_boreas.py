@@ -81,11 +81,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
         stamps=np.array([round(s.timestamp * 1e6) for s in scans], np.int64),
     )
     writer = BoreasWriter(tmp_path)
-    for scan in scans:
-        writer.write_scan(scan)
-    writer.write_imu(imu)
-    writer.write_ground_truth(gt)
-    writer.finish()
+    writer.write_all(scans, imu, gt)
 
     reader = BoreasReader(tmp_path, strict=True)
     for a, b in zip(scans, reader.scans(), strict=True):

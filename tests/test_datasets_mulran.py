@@ -53,11 +53,7 @@ def test_round_trip(tmp_path: Path) -> None:
         stamps=np.array(pose_ns, np.int64),
     )
     writer = MulranWriter(tmp_path)
-    for scan in scans:
-        writer.write_scan(scan)
-    writer.write_imu(imu)
-    writer.write_ground_truth(gt)
-    writer.finish()
+    writer.write_all(scans, imu, gt)
 
     reader = MulranReader(tmp_path, strict=True)
     assert [int(p.stem) for p in reader.scan_paths()] == [EXACT_END_NS + k * 250_000_000 for k in range(3)]

@@ -73,10 +73,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
         stamps=np.array([round(s.azimuth_times[0] * 1e6) for s in scans], np.int64),
     )
     writer = OxfordWriter(tmp_path)
-    for scan in scans:
-        writer.write_scan(scan)
-    writer.write_ground_truth(gt)
-    writer.finish()
+    writer.write_all(scans, None, gt)
     reader = OxfordReader(tmp_path, strict=True)
     back = list(reader.scans())
     for a, b in zip(scans, back):

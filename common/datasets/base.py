@@ -24,7 +24,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -206,3 +206,13 @@ class SequenceWriter(abc.ABC):
 
     def finish(self) -> None:
         """Write whatever indexes the scans (stamp lists, calibration); default: nothing."""
+
+    def write_all(self, scans: Iterable[RadarScan], imu: ImuSeries | None, gt: PoseSeries | None) -> None:
+        """A whole sequence: every scan, the IMU and ground truth (where given), then :meth:`finish`."""
+        for scan in scans:
+            self.write_scan(scan)
+        if imu is not None:
+            self.write_imu(imu)
+        if gt is not None:
+            self.write_ground_truth(gt)
+        self.finish()

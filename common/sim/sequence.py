@@ -177,9 +177,5 @@ def simulate_sequence(config: SimConfig, out_dir: str | Path, format_name: str, 
         from tqdm import tqdm
 
         scans = tqdm(scans, total=sim.n_scans, unit="scan", desc=f"simulate {root.name}")
-    for scan in scans:
-        writer.write_scan(scan)
-    writer.write_imu(sim.imu())
-    writer.write_ground_truth(sim.ground_truth())
-    writer.finish()
+    writer.write_all(scans, sim.imu(), sim.ground_truth())
     return root
