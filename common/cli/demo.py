@@ -14,24 +14,40 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ._common import add_config_arguments, config_from_args
 
 #: bump when the simulator's output for the demo changes, so caches refresh
+if TYPE_CHECKING:
+    from ..sim.config import SimConfig
+
 DEMO_VERSION = 1
 DEMO_SEED = 7
 DEMO_FORMAT = "boreas"
 DEMO_PRESET = "refined"
+#: the demo drive is shorter than the simulator's 2 km default so that the
+#: first demo (simulation included) stays near two minutes on 2 cores; 1.5 km
+#: still holds every KITTI segment length up to 800 m
+DEMO_ROUTE_M = 1500.0
 
 
 def cache_root() -> Path:
     return Path(os.environ.get("FDRIO_CACHE", Path.home() / ".cache" / "fdrio"))
 
 
+def demo_sim_config() -> SimConfig:
+    """The simulator settings of the demo drive."""
+    from ..sim.config import SimConfig
+
+    config = SimConfig(seed=DEMO_SEED)
+    config.route_config.length_m = DEMO_ROUTE_M
+    return config
+
+
 def demo_sequence_path(*, progress: bool = True) -> Path:
     """The demo sequence folder, simulated on first use (atomically: an
     interrupted simulation never leaves a half-written cache)."""
-    from ..sim.config import SimConfig
     from ..sim.sequence import simulate_sequence
 
     home = cache_root() / f"demo-v{DEMO_VERSION}-seed{DEMO_SEED}"
@@ -43,7 +59,7 @@ def demo_sequence_path(*, progress: bool = True) -> Path:
     try:
         if progress:
             print(f"simulating the demo sequence into {home} (once; later runs reuse it)", file=sys.stderr)
-        made = simulate_sequence(SimConfig(seed=DEMO_SEED), staging / "seq", DEMO_FORMAT, progress=progress)
+        made = simulate_sequence(demo_sim_config(), staging / "seq", DEMO_FORMAT, progress=progress)
         final = home / made.name
         home.mkdir(exist_ok=True)
         made.rename(final)
