@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("fdrio.radar.odometry", reason="the radar odometry module is not in this build yet")
 
 from fdrio.messages import Imu, OdomRadar  # noqa: E402
-from fdrio.services.fusion import EventOrder, measurement_from  # noqa: E402
+from fdrio.pipeline.ordering import EventOrder, measurement_from  # noqa: E402
 
 
 def _merged(n_scans: int, imu_per_scan: int) -> list[Imu | OdomRadar]:
