@@ -22,7 +22,7 @@ from ._common import add_config_arguments, config_from_args
 if TYPE_CHECKING:
     from ..sim.config import SimConfig
 
-DEMO_VERSION = 1
+DEMO_VERSION = 2
 DEMO_SEED = 7
 DEMO_FORMAT = "boreas"
 DEMO_PRESET = "refined"
