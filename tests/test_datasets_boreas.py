@@ -13,6 +13,8 @@ from fdrio.datasets.boreas import IMU_COLUMNS, BoreasReader, BoreasWriter, body_
 from fdrio.datasets.constants import BOREAS_NEW, BOREAS_OLD, BOREAS_RESOLUTION_SWITCH_UNIX, NAVTECH_ENCODER_SIZE, RadarGeometry
 from fdrio.datasets.csvrows import write_rows
 
+from scan_asserts import assert_same_scans
+
 BEFORE_US = 1_628_184_886_551_599  # 2021-08-05: the old firmware
 AFTER_US = (BOREAS_RESOLUTION_SWITCH_UNIX + 86_400) * 1_000_000
 
@@ -84,11 +86,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
     writer.write_all(scans, imu, gt)
 
     reader = BoreasReader(tmp_path, strict=True)
-    for a, b in zip(scans, reader.scans(), strict=True):
-        assert a.timestamp == b.timestamp
-        assert np.array_equal(a.azimuth_times, b.azimuth_times)
-        assert np.array_equal(a.azimuths, b.azimuths)
-        assert np.array_equal(a.power, b.power)
+    assert_same_scans(scans, reader.scans())
     got_imu = reader.imu()
     assert got_imu is not None
     for name in ("t", "wz", "ax", "ay"):

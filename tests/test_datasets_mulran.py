@@ -13,6 +13,8 @@ from fdrio.datasets.csvrows import write_rows
 from fdrio.datasets.png import write_gray_png
 from fdrio.datasets.mulran import MulranReader, MulranWriter, azimuth_grid, sweep_times
 
+from scan_asserts import assert_same_scans
+
 END_NS = 1_566_535_000_123_456_789
 #: an end stamp whose scan time is exact in float seconds: a float time keeps
 #: only ~240 ns at this epoch, so the writer can recover such stamps only
@@ -57,11 +59,7 @@ def test_round_trip(tmp_path: Path) -> None:
 
     reader = MulranReader(tmp_path, strict=True)
     assert [int(p.stem) for p in reader.scan_paths()] == [EXACT_END_NS + k * 250_000_000 for k in range(3)]
-    for a, b in zip(scans, reader.scans(), strict=True):
-        assert a.timestamp == b.timestamp
-        assert np.array_equal(a.azimuth_times, b.azimuth_times)
-        assert np.array_equal(a.azimuths, b.azimuths)
-        assert np.array_equal(a.power, b.power)
+    assert_same_scans(scans, reader.scans())
     got_imu = reader.imu()
     assert got_imu is not None
     assert np.array_equal(got_imu.t, imu.t) and np.array_equal(got_imu.wz, imu.wz)

@@ -11,6 +11,8 @@ from fdrio.datasets.base import DatasetError, PoseSeries, RadarScan
 from fdrio.datasets.constants import NAVTECH_ENCODER_SIZE, OXFORD
 from fdrio.datasets.oxford import OxfordReader, OxfordWriter
 
+from scan_asserts import assert_same_scans
+
 
 def test_real_scans_decode_with_the_oxford_geometry(oxford_tiny: Path) -> None:
     reader = OxfordReader(oxford_tiny, strict=True)
@@ -75,12 +77,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
     writer = OxfordWriter(tmp_path)
     writer.write_all(scans, None, gt)
     reader = OxfordReader(tmp_path, strict=True)
-    back = list(reader.scans())
-    for a, b in zip(scans, back):
-        assert a.timestamp == b.timestamp
-        assert np.array_equal(a.azimuth_times, b.azimuth_times)
-        assert np.array_equal(a.azimuths, b.azimuths)
-        assert np.array_equal(a.power, b.power)
+    assert_same_scans(scans, reader.scans())
     got = reader.ground_truth()
     assert got is not None
     assert np.array_equal(got.t, gt.t) and np.array_equal(got.stamps, gt.stamps)
