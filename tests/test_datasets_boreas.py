@@ -3,6 +3,10 @@ and (where the devkit is installed) pyboreas' own decoder on our scans."""
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -134,12 +138,28 @@ def test_imu_is_rotated_into_the_body_frame(tmp_path: Path, boreas_gt: Path) -> 
     assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) and np.linalg.det(rotation) == pytest.approx(1.0, abs=1e-6)
 
 
-def test_devkit_load_radar_decodes_our_scans(tmp_path: Path) -> None:
-    radar = pytest.importorskip(
-        "pyboreas.utils.radar",
-        reason="asrl-pyboreas not installed: it requires opencv-python (which overwrites opencv-python-headless's cv2), "
-        "scipy and asrl-pysteam, too heavy for the test extra",
-    )
+def _devkit_radar_module(monkeypatch: pytest.MonkeyPatch) -> types.ModuleType:
+    """pyboreas' own ``utils/radar.py``, imported without the package's
+    ``__init__`` (which pulls in the whole devkit: pysteam, pylgmath, yaml).
+
+    scripts/test.sh installs asrl-pyboreas with ``--no-deps``, because its
+    declared opencv-python would replace the opencv-python-headless this
+    project uses; ``load_radar`` itself needs only cv2 and numpy.
+    """
+    spec = importlib.util.find_spec("pyboreas")
+    if spec is None or not spec.submodule_search_locations:
+        pytest.skip("asrl-pyboreas is not installed (scripts/test.sh installs it with --no-deps)")
+    package = types.ModuleType("pyboreas")
+    package.__path__ = list(spec.submodule_search_locations)
+    monkeypatch.setitem(sys.modules, "pyboreas", package)
+    for name in ("pyboreas.utils", "pyboreas.utils.utils", "pyboreas.utils.lgmath", "pyboreas.utils.radar",
+                 "pyboreas.data", "pyboreas.data.metadata_splits"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    return importlib.import_module("pyboreas.utils.radar")
+
+
+def test_devkit_load_radar_decodes_our_scans(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    radar = _devkit_radar_module(monkeypatch)
     for middle, geometry in ((BEFORE_US, BOREAS_OLD), (AFTER_US, BOREAS_NEW)):
         scan = make_scan(middle, geometry, 3)
         path = BoreasWriter(tmp_path).write_scan(scan)
