@@ -65,3 +65,32 @@ def test_demo_sequence_is_simulated_once_and_never_half_cached(tmp_path: Path, m
     first = demo.demo_sequence_path(progress=False)
     second = demo.demo_sequence_path(progress=False)
     assert first == second and first.is_dir() and len(calls) == 2
+
+
+def _oxford_with_a_truncated_scan(oxford_tiny: Path, tmp_path: Path) -> tuple[Path, Path]:
+    import shutil
+
+    seq = tmp_path / "oxford-bad"
+    shutil.copytree(oxford_tiny, seq)
+    bad = sorted((seq / "radar").glob("*.png"))[3]
+    bad.write_bytes(bad.read_bytes()[:5000])
+    return seq, bad
+
+
+def test_run_skips_a_truncated_scan_counts_it_and_keeps_the_rest(oxford_tiny: Path, tmp_path: Path, capsys) -> None:
+    seq, bad = _oxford_with_a_truncated_scan(oxford_tiny, tmp_path)
+    out = tmp_path / "out"
+    assert main(["run", str(seq), "--out", str(out), "--no-plots", "--workers", "2"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert len(doc["skipped_inputs"]) == 1 and bad.name in doc["skipped_inputs"][0]
+    assert "truncated" in doc["skipped_inputs"][0]
+    # the five good scans still give five scan poses, the pair across the gap registered directly
+    assert len((out / "poses_kitti.txt").read_text().splitlines()) == 5
+    assert doc["scans"] == 5
+    assert bad.name in capsys.readouterr().err
+
+
+def test_strict_run_stops_at_a_truncated_scan_naming_it(oxford_tiny: Path, tmp_path: Path, capsys) -> None:
+    seq, bad = _oxford_with_a_truncated_scan(oxford_tiny, tmp_path)
+    assert main(["run", str(seq), "--strict", "--out", str(tmp_path / "out"), "--no-plots", "--workers", "1"]) == 1
+    assert bad.name in capsys.readouterr().err
