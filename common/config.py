@@ -89,6 +89,12 @@ class RadarConfig:
     min_quality: float = 0.0
     #: use every n-th scan (paper: 2 on Boreas, 1 on MulRan)
     skip: int = 1
+    #: register each pair on images de-skewed to their mid-sweep pose (see
+    #: fdrio.radar.motion): every pixel moved by the sensor motion between
+    #: its azimuth's time and the scan timestamp, at the velocity of the
+    #: previous registration. Off in the paper: the sweep-time offset of
+    #: the left and right sides otherwise reads as a speed-dependent yaw bias
+    motion_compensation: bool = False
 
 
 @dataclass

@@ -26,6 +26,7 @@ from ..datasets.base import RadarScan
 from .phasecorr import Peak, disc_window, hann_window, parabola_vertex
 from .polar import PolarToCartesian
 from .rotation import RotationEstimator
+from .motion import Deskewer, SweepTiming, Velocity
 from .translation import TranslationEstimator, turn_image
 
 #: width (px) of the raised-cosine edges of the "disc" window and near mask
@@ -46,6 +47,8 @@ class PreparedScan:
     #: search (None when that search runs on the full images)
     search_image: NDArray[np.float32] | None = None
     search_spectrum: NDArray[np.complex64] | None = None
+    #: when each azimuth was seen (only kept when motion compensation is on)
+    timing: SweepTiming | None = None
 
 
 @dataclass(frozen=True)
@@ -148,20 +151,25 @@ class RadarFrontEnd:
         return self._to_cartesian(scan)
 
     def prepare(self, scan: RadarScan) -> PreparedScan:
-        """Per-scan work: cartesian image, its windowed FFT, rotation signature."""
-        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source)
+        """Per-scan work: cartesian image, its windowed FFT, rotation signature
+        (and the sweep timing, which motion compensation needs)."""
+        timing = SweepTiming.of_scan(scan) if self.config.motion_compensation else None
+        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source, timing)
 
-    def prepare_image(self, image: NDArray[np.float32], timestamp: float, end_time: float, source: str = "") -> PreparedScan:
-        """As :meth:`prepare` for a ready cartesian image (synthetic tests, plots)."""
+    def prepare_image(
+        self, image: NDArray[np.float32], timestamp: float, end_time: float, source: str = "", timing: SweepTiming | None = None
+    ) -> PreparedScan:
+        """As :meth:`prepare` for a ready cartesian image (synthetic tests,
+        plots, de-skewed images)."""
         if image.shape != (self.config.image_size, self.config.image_size):
             raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
         image = np.ascontiguousarray(image, dtype=np.float32)
         spectrum = self._translation.spectrum(image)
         signature = self._rotation.signature(spectrum)
         if self._search is None:
-            return PreparedScan(timestamp, end_time, source, image, spectrum, signature)
+            return PreparedScan(timestamp, end_time, source, image, spectrum, signature, timing=timing)
         small = cv2.resize(image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
-        return PreparedScan(timestamp, end_time, source, image, spectrum, signature, small, self._search.spectrum(small))
+        return PreparedScan(timestamp, end_time, source, image, spectrum, signature, small, self._search.spectrum(small), timing)
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
@@ -256,16 +264,40 @@ def measurement(earlier: PreparedScan, later: PreparedScan, registration: Regist
 
 
 class RadarOdometry:
-    """Keeps the previous prepared scan and turns each new one into a measurement."""
+    """Keeps the previous prepared scan and turns each new one into a measurement.
+
+    With ``motion_compensation`` both scans of a pair are de-skewed at the
+    velocity of the last accepted registration (zero before the first: no
+    compensation). Why both at the same velocity, which costs two de-skews per
+    pair instead of reusing the earlier scan's: a scan de-skewed at another
+    velocity than its partner differs from it by a shear that the angle search
+    reads as a turn (a 20 m/s difference gave almost a degree in the synthetic
+    test), so the pair's compensation must match even when the speed changes.
+    """
 
     def __init__(self, config: RadarConfig, resolution: float) -> None:
         self.config = config
         self.front_end = RadarFrontEnd(config, resolution)
         self._previous: PreparedScan | None = None
+        self._deskewer = Deskewer(config.image_size, resolution, config.turn_interpolation) if config.motion_compensation else None
+        self._velocity: Velocity = (0.0, 0.0, 0.0)
+
+    def _deskewed(self, prepared: PreparedScan) -> PreparedScan:
+        """``prepared`` re-prepared from its image de-skewed at the current velocity."""
+        if self._deskewer is None or self._velocity == (0.0, 0.0, 0.0):
+            return prepared
+        if prepared.timing is None:
+            raise ValueError(f"{prepared.source}: motion compensation needs the sweep timing (prepare with motion_compensation on)")
+        image = self._deskewer(prepared.image, prepared.timing, self._velocity)
+        return self.front_end.prepare_image(image, prepared.timestamp, prepared.end_time, prepared.source, prepared.timing)
 
     def push(self, prepared: PreparedScan) -> RadarMeasurement | None:
         """Register against the previous scan; ``None`` for the first one."""
         previous, self._previous = self._previous, prepared
         if previous is None:
             return None
-        return measurement(previous, prepared, self.front_end.register(previous, prepared), self.config.min_quality)
+        registration = self.front_end.register(self._deskewed(previous), self._deskewed(prepared))
+        result = measurement(previous, prepared, registration, self.config.min_quality)
+        if result.accepted and self._deskewer is not None:
+            self._velocity = (result.vx, result.vy, result.wz)
+        return result

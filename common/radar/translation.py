@@ -23,7 +23,8 @@ from .fft import RealFFT
 from .phasecorr import Peak, cross_power, find_peak, gaussian_lowpass, spectrum_weight_norm
 
 
-_INTERPOLATION = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
+#: the cv2 flags of the interpolations offered for turning (and de-skewing) images
+INTERPOLATION = {"linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
 
 
 def turn_image(image: NDArray[np.float32], angle: float, interpolation: str = "linear") -> NDArray[np.float32]:
@@ -31,13 +32,13 @@ def turn_image(image: NDArray[np.float32], angle: float, interpolation: str = "l
     its centre (the sensor): undoes a counter-clockwise (left) turn of the
     sensor, which turns the scene clockwise in the image. ``interpolation``
     is "linear" or "cubic"."""
-    if interpolation not in _INTERPOLATION:
-        raise ValueError(f"unknown interpolation {interpolation!r} (known: {', '.join(_INTERPOLATION)})")
+    if interpolation not in INTERPOLATION:
+        raise ValueError(f"unknown interpolation {interpolation!r} (known: {', '.join(INTERPOLATION)})")
     size = image.shape[0]
     c = (size - 1) / 2.0
     m = cv2.getRotationMatrix2D((c, c), float(np.degrees(angle)), 1.0)
     return cv2.warpAffine(
-        image, m, (image.shape[1], size), flags=_INTERPOLATION[interpolation], borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+        image, m, (image.shape[1], size), flags=INTERPOLATION[interpolation], borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
     )
 
 

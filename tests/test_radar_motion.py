@@ -1,0 +1,158 @@
+"""Motion-distortion compensation on synthetic sweeps of a point world.
+
+The scans are rendered here, azimuth by azimuth: each point lands on the
+azimuth whose beam sweeps over it, seen from the sensor pose of that
+azimuth's time (a clockwise sweep of 0.25 s starting forward, as Boreas and
+the simulator). Driving fast past points close to the road makes the
+distortion's yaw bias large enough to measure on a single pair; without
+distortion (every azimuth seen from the mid-sweep pose) the same world is a
+snapshot, which the de-skewed image must reproduce.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fdrio.config import RadarConfig
+from fdrio.datasets.base import RadarScan
+from fdrio.radar.motion import Deskewer, SweepTiming, pixel_time_offsets, se2_exp
+from fdrio.radar.odometry import RadarFrontEnd, RadarOdometry, refined_radar_config
+
+N_AZ = 400
+PERIOD = 0.25  # s per sweep
+RANGE_RES = 0.1  # m per bin
+N_BINS = 600
+SIZE = 256
+RES = 0.4  # m/px: +-51 m
+SPEED = 20.0  # m/s: a 5 m step per scan
+YAW_RATE = 0.1  # rad/s: a gentle left turn
+
+
+def world(seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Point reflectors on both sides of a 10 m wide corridor along x."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-50.0, 80.0, 900)
+    y = rng.uniform(5.0, 45.0, 900) * rng.choice([-1.0, 1.0], 900)
+    return x, y
+
+
+def pose(t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World pose at constant body velocity (SPEED forward, YAW_RATE)."""
+    t = np.asarray(t, dtype=np.float64)
+    return SPEED / YAW_RATE * np.sin(YAW_RATE * t), SPEED / YAW_RATE * (1.0 - np.cos(YAW_RATE * t)), YAW_RATE * t
+
+
+def render(timestamp: float, distorted: bool = True) -> RadarScan:
+    """One sweep whose middle azimuth (row N_AZ // 2 - 1) is at ``timestamp``."""
+    azimuth_times = timestamp + (np.arange(N_AZ) - (N_AZ // 2 - 1)) * (PERIOD / N_AZ)
+    step = 2.0 * np.pi / N_AZ
+    wx, wy = world()
+    row = np.full(wx.shape, N_AZ // 2 - 1.0)
+    for _ in range(4):  # the azimuth whose beam meets the point, seen from that azimuth's pose
+        t = timestamp + (row - (N_AZ // 2 - 1)) * (PERIOD / N_AZ) if distorted else np.full(wx.shape, timestamp)
+        px, py, yaw = pose(t)
+        dx, dy = wx - px, wy - py
+        xs, ys = np.cos(yaw) * dx + np.sin(yaw) * dy, -np.sin(yaw) * dx + np.cos(yaw) * dy
+        row = np.mod(np.arctan2(-ys, xs), 2.0 * np.pi) / step
+    rng_bin = np.hypot(xs, ys) / RANGE_RES
+    power = np.zeros((N_AZ, N_BINS))
+    rows = np.floor(row)[:, None, None] + np.arange(-3, 4)[None, :, None]
+    bins = np.floor(rng_bin)[:, None, None] + np.arange(-9, 10)[None, None, :]
+    value = np.exp(-0.5 * ((rows - row[:, None, None]) ** 2 + ((bins - rng_bin[:, None, None]) / 3.0) ** 2))
+    rows, bins = np.broadcast_arrays(rows, bins)
+    inside = (bins >= 0) & (bins < N_BINS)
+    np.add.at(power, (np.mod(rows[inside], N_AZ).astype(int), bins[inside].astype(int)), value[inside])
+    power = np.clip(power * 200.0, 0, 255).astype(np.uint8)
+    return RadarScan(timestamp, azimuth_times, np.arange(N_AZ) * step, power, RANGE_RES, 0.0, f"synthetic@{timestamp:.2f}")
+
+
+CONFIG = refined_radar_config(RadarConfig(image_size=SIZE))
+VELOCITY = (SPEED, 0.0, YAW_RATE)
+
+
+def yaw_errors_deg(config: RadarConfig, n_scans: int = 4) -> list[float]:
+    """Per-pair yaw error of RadarOdometry on consecutive distorted sweeps."""
+    odometry = RadarOdometry(config, RES)
+    errors = []
+    for k in range(n_scans):
+        m = odometry.push(odometry.front_end.prepare(render(k * PERIOD)))
+        if m is not None:
+            errors.append(float(np.degrees(m.registration.dyaw - YAW_RATE * PERIOD)))
+    return errors
+
+
+def test_off_by_default_and_no_timing_is_carried():
+    assert RadarConfig().motion_compensation is False
+    assert RadarFrontEnd(CONFIG, RES).prepare(render(0.0)).timing is None
+
+
+def test_pixel_times_follow_the_clockwise_sweep():
+    timing = SweepTiming.of_scan(render(10.0))
+    step = 2.0 * np.pi / N_AZ
+    angles = np.array([0.0, np.pi / 2, np.pi, 1.5 * np.pi, (N_AZ - 0.5) * step])
+    tau = pixel_time_offsets(timing, angles)
+    # forward is seen first, the right side early, the back mid-sweep, the left late
+    np.testing.assert_allclose(tau[:4], (np.array([0, 100, 200, 300]) - (N_AZ // 2 - 1)) * PERIOD / N_AZ, atol=1e-6)
+    assert tau[4] == pytest.approx(timing.offsets[-1])  # the seam gap takes the nearest end, no ramp back
+
+
+def test_bad_sweep_timing_names_the_scan():
+    scan = render(0.0)
+    with pytest.raises(ValueError, match="synthetic@0.00"):
+        SweepTiming.of_scan(dataclasses.replace(scan, azimuth_times=scan.azimuth_times[:-1]))
+    with pytest.raises(ValueError, match="backwards"):
+        SweepTiming.of_scan(dataclasses.replace(scan, azimuth_times=scan.azimuth_times[::-1]))
+
+
+def test_deskewed_image_is_the_mid_sweep_snapshot():
+    """De-skewing the distorted sweep at the true velocity gives (nearly) the
+    image the sensor would have made standing at its mid-sweep pose."""
+    front_end = RadarFrontEnd(CONFIG, RES)
+    scan = render(1.0)
+    distorted = front_end.cartesian(scan)
+    snapshot = front_end.cartesian(render(1.0, distorted=False))
+    deskewed = Deskewer(SIZE, RES, "cubic")(distorted, SweepTiming.of_scan(scan), VELOCITY)
+    before = np.linalg.norm(distorted - snapshot)
+    after = np.linalg.norm(deskewed - snapshot)
+    assert after < 0.25 * before  # 0.17 measured; without the yaw rate term 0.31
+
+
+def test_constant_velocity_pose_is_the_arc():
+    tau = np.array([-0.125, 0.05, 0.125], dtype=np.float32)
+    np.testing.assert_allclose(np.array(se2_exp(tau, VELOCITY)), np.array(pose(tau.astype(np.float64))), atol=1e-5)
+    np.testing.assert_allclose(np.array(se2_exp(tau, (3.0, -1.0, 0.0))), np.array([3.0 * tau, -1.0 * tau, 0 * tau]), atol=1e-7)
+
+
+def test_zero_velocity_leaves_the_image_unchanged():
+    front_end = RadarFrontEnd(CONFIG, RES)
+    scan = render(0.0)
+    image = front_end.cartesian(scan)
+    np.testing.assert_allclose(Deskewer(SIZE, RES, "linear")(image, SweepTiming.of_scan(scan), (0.0, 0.0, 0.0)), image, atol=1e-5)
+
+
+def test_compensation_removes_the_yaw_bias_of_the_distorted_sweeps():
+    """Uncompensated, every pair turns too far by ~0.1 degree (the left and
+    right sides' time offsets read as a turn); compensated, the first pair
+    (no velocity known yet) is unchanged and the later ones are as accurate as
+    undistorted sweeps are."""
+    plain = yaw_errors_deg(CONFIG)
+    compensated = yaw_errors_deg(dataclasses.replace(CONFIG, motion_compensation=True))
+    front_end = RadarFrontEnd(CONFIG, RES)
+    snapshot = front_end.register(front_end.prepare(render(0.0, False)), front_end.prepare(render(PERIOD, False)))
+    undistorted = abs(np.degrees(snapshot.dyaw - YAW_RATE * PERIOD))
+    assert min(plain) > 0.08
+    assert compensated[0] == pytest.approx(plain[0], abs=1e-9)
+    assert max(abs(e) for e in compensated[1:]) < max(0.03, 2.0 * undistorted)
+
+
+def test_compensation_needs_the_timing():
+    config = dataclasses.replace(CONFIG, motion_compensation=True)
+    odometry = RadarOdometry(config, RES)
+    for k in range(2):
+        odometry.push(odometry.front_end.prepare(render(k * PERIOD)))
+    bare = odometry.front_end.prepare_image(odometry.front_end.cartesian(render(2 * PERIOD)), 2 * PERIOD, 2 * PERIOD + 0.125, "bare.png")
+    with pytest.raises(ValueError, match="bare.png.*sweep timing"):
+        odometry.push(bare)
