@@ -93,7 +93,9 @@ class RadarConfig:
     #: fdrio.radar.motion): every pixel moved by the sensor motion between
     #: its azimuth's time and the scan timestamp, at the velocity of the
     #: previous registration. Off in the paper: the sweep-time offset of
-    #: the left and right sides otherwise reads as a speed-dependent yaw bias
+    #: the left and right sides otherwise reads as a speed-dependent yaw bias.
+    #: Off in the refined preset too: on the simulated drives it removes that
+    #: bias and nearly halves radar-only drift, but the fused drift got worse
     motion_compensation: bool = False
 
 
