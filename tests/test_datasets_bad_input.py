@@ -16,7 +16,8 @@ from fdrio.datasets.csvrows import format_row
 from fdrio.datasets.oxford import OxfordReader, OxfordWriter
 from fdrio.datasets.registry import open_sequence
 
-from test_datasets_boreas import BEFORE_US, make_scan
+from scan_helpers import make_scan
+from test_datasets_boreas import BEFORE_US
 
 
 def boreas_sequence(root: Path, n_scans: int = 3, n_imu: int = 5) -> Path:

@@ -12,30 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
+from fdrio.datasets.base import ImuSeries, PoseSeries
 from fdrio.datasets.boreas import IMU_COLUMNS, BoreasReader, BoreasWriter, body_from_applanix
-from fdrio.datasets.constants import BOREAS_NEW, BOREAS_OLD, BOREAS_RESOLUTION_SWITCH_UNIX, NAVTECH_ENCODER_SIZE, RadarGeometry
+from fdrio.datasets.constants import BOREAS_NEW, BOREAS_OLD, BOREAS_RESOLUTION_SWITCH_UNIX
 from fdrio.datasets.csvrows import write_rows
 
-from scan_asserts import assert_same_scans
+from scan_helpers import assert_same_scans, make_scan
 
 BEFORE_US = 1_628_184_886_551_599  # 2021-08-05: the old firmware
 AFTER_US = (BOREAS_RESOLUTION_SWITCH_UNIX + 86_400) * 1_000_000
-
-
-def make_scan(middle_us: int, geometry: RadarGeometry, seed: int) -> RadarScan:
-    """A scan already on the sensor's grids (µs stamps, 5600-count encoder)."""
-    rng = np.random.default_rng(seed)
-    stamps = middle_us + (np.arange(400, dtype=np.int64) - 199) * 625
-    encoder = (np.arange(400) * 14 + 7) % NAVTECH_ENCODER_SIZE
-    return RadarScan(
-        timestamp=float(middle_us / 1e6),
-        azimuth_times=stamps / 1e6,
-        azimuths=encoder.astype(np.float64) / NAVTECH_ENCODER_SIZE * 2.0 * np.pi,
-        power=rng.integers(0, 256, (400, geometry.n_bins), dtype=np.uint8),
-        range_resolution=geometry.range_resolution,
-        range_offset=geometry.range_offset,
-    )
 
 
 def test_real_radar_poses_load(boreas_gt: Path) -> None:

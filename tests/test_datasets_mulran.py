@@ -13,7 +13,7 @@ from fdrio.datasets.csvrows import write_rows
 from fdrio.datasets.png import write_gray_png
 from fdrio.datasets.mulran import MulranReader, MulranWriter, azimuth_grid, sweep_times
 
-from scan_asserts import assert_same_scans
+from scan_helpers import assert_same_scans
 
 END_NS = 1_566_535_000_123_456_789
 #: an end stamp whose scan time is exact in float seconds: a float time keeps

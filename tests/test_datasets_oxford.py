@@ -11,7 +11,7 @@ from fdrio.datasets.base import DatasetError, PoseSeries, RadarScan
 from fdrio.datasets.constants import NAVTECH_ENCODER_SIZE, OXFORD
 from fdrio.datasets.oxford import OxfordReader, OxfordWriter
 
-from scan_asserts import assert_same_scans
+from scan_helpers import assert_same_scans, make_scan
 
 
 def test_real_scans_decode_with_the_oxford_geometry(oxford_tiny: Path) -> None:
@@ -51,22 +51,8 @@ def test_real_ground_truth_becomes_flu_poses(oxford_tiny: Path) -> None:
     assert np.all((speeds > 5) & (speeds < 12))
 
 
-def _scan(t0_us: int, seed: int) -> RadarScan:
-    rng = np.random.default_rng(seed)
-    stamps = t0_us + np.arange(400, dtype=np.int64) * 625
-    encoder = (np.arange(400) * 14 + 3) % NAVTECH_ENCODER_SIZE
-    return RadarScan(
-        timestamp=float(stamps[199] / 1e6),
-        azimuth_times=stamps / 1e6,
-        azimuths=encoder.astype(np.float64) / NAVTECH_ENCODER_SIZE * 2.0 * np.pi,
-        power=rng.integers(0, 256, (400, OXFORD.n_bins), dtype=np.uint8),
-        range_resolution=OXFORD.range_resolution,
-        range_offset=OXFORD.range_offset,
-    )
-
-
 def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
-    scans = [_scan(1_600_000_000_000_000 + k * 250_000, k) for k in range(3)]
+    scans = [make_scan(1_600_000_000_000_000 + 199 * 625 + k * 250_000, OXFORD, k) for k in range(3)]
     gt = PoseSeries(
         t=np.array([s.timestamp for s in scans]),
         x=np.array([0.0, 2.0, 3.9]),
@@ -86,7 +72,7 @@ def test_round_trip_is_bit_exact(tmp_path: Path) -> None:
 
 
 def test_writer_refuses_a_scan_of_the_wrong_geometry(tmp_path: Path) -> None:
-    scan = _scan(1_600_000_000_000_000, 0)
+    scan = make_scan(1_600_000_000_000_000, OXFORD, 0)
     wrong = RadarScan(scan.timestamp, scan.azimuth_times, scan.azimuths, scan.power[:, :100], 0.0432, 0.0)
     with pytest.raises(ValueError, match="3768 bins"):
         OxfordWriter(tmp_path).write_scan(wrong)
