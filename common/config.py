@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import tomllib
+import types
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -174,36 +177,119 @@ class FdrioConfig:
         return dataclasses.asdict(self)
 
 
+class _Mismatch(Exception):
+    """A value does not fit a type annotation (turned into a ConfigError naming the key)."""
+
+
+def _describe(hint: Any) -> str:
+    """A type annotation in the words a TOML user reads."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is type(None):
+        return "none (leave the key out)"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list, each value {_describe(args[0])}"
+        if len(set(args)) == 1:
+            return f"a list of {len(args)} values, each {_describe(args[0])}"
+        return "a list [" + ", ".join(_describe(a) for a in args) + "]"
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
+
+
+def _coerce(value: Any, hint: Any) -> Any:
+    """``value`` converted to the annotated type ``hint``, or :class:`_Mismatch`.
+
+    Why from the annotations: every field of every section is checked the
+    same way, including fields added later, with no per-field list. Rules: a
+    bool is never a number; an int accepts a float only when it is integral;
+    a float accepts an int; a string accepts only a string; ``X | None``
+    accepts None; a tuple checks its length and every element.
+    """
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is type(None):
+        if value is None:
+            return None
+        raise _Mismatch
+    if origin in (typing.Union, types.UnionType):
+        for option in args:
+            try:
+                return _coerce(value, option)
+            except _Mismatch:
+                continue
+        raise _Mismatch
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise _Mismatch
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0]) for v in value)
+        if len(value) != len(args):
+            raise _Mismatch
+        return tuple(_coerce(v, a) for v, a in zip(value, args))
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise _Mismatch
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _Mismatch
+        if isinstance(value, float) and not value.is_integer():
+            raise _Mismatch
+        return int(value)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _Mismatch
+        return float(value)
+    if hint is str:
+        if isinstance(value, str):
+            return value
+        raise _Mismatch
+    raise TypeError(f"fdrio.config: no rule for the annotation {hint!r}; add one to _coerce")
+
+
+@functools.cache
+def _field_types(cls: type) -> dict[str, Any]:
+    """The evaluated annotations of a section class (they are strings here)."""
+    return typing.get_type_hints(cls)
+
+
+def _typed(section: Any, key: str, value: Any, where: str) -> Any:
+    """``value`` as ``section.key``'s annotated type; a :class:`ConfigError`
+    naming the key and the expected type otherwise."""
+    hint = _field_types(type(section))[key]
+    try:
+        return _coerce(value, hint)
+    except _Mismatch:
+        raise ConfigError(f"{where}.{key}: expected {_describe(hint)}, got {value!r}") from None
+
+
 def _apply(section: Any, values: dict[str, Any], where: str) -> None:
     names = {f.name: f for f in dataclasses.fields(section)}
     for key, value in values.items():
         if key not in names:
             raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(names))})")
-        current = getattr(section, key)
-        if isinstance(current, tuple):
-            if not isinstance(value, (list, tuple)) or len(value) != len(current):
-                raise ConfigError(f"{where}.{key}: expected a list of {len(current)} numbers, got {value!r}")
-            value = tuple(float(v) for v in value)
-        elif isinstance(current, bool):
-            if not isinstance(value, bool):
-                raise ConfigError(f"{where}.{key}: expected true or false, got {value!r}")
-        elif isinstance(current, (int, float)) and not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}.{key}: expected a number, got {value!r}")
-        setattr(section, key, value)
+        setattr(section, key, _typed(section, key, value, where))
 
 
 def config_from_dict(data: dict[str, Any], where: str = "config", base: FdrioConfig | None = None) -> FdrioConfig:
     """Build a configuration from nested dicts (a parsed TOML file) over
-    ``base`` (default: the paper's configuration). A top-level
-    ``preset = "NAME"`` starts from that named preset instead."""
+    ``base`` (default: the paper's configuration).
+
+    A top-level ``preset = "NAME"`` replaces ``base``: the file then starts
+    from that preset over the plain defaults. Why not over ``base``: a file
+    that names a preset describes a whole configuration, and applying, say,
+    ``paper`` over a refined base would silently keep the refinements.
+    """
     config = copy.deepcopy(base) if base is not None else FdrioConfig()
     data = dict(data)
     preset = data.pop("preset", None)
     if preset is not None:
         from .presets import apply_preset  # lazily: the presets import the radar front end
 
+        if not isinstance(preset, str):
+            raise ConfigError(f"{where}: preset: expected a string, got {preset!r}")
         try:
-            config = apply_preset(config, str(preset))
+            config = apply_preset(FdrioConfig(), preset)
         except ValueError as err:
             raise ConfigError(f"{where}: {err}") from None
     sections = {f.name for f in dataclasses.fields(config)}
@@ -217,19 +303,24 @@ def config_from_dict(data: dict[str, Any], where: str = "config", base: FdrioCon
     return config
 
 
-def load_config(path: str | Path | None, base: FdrioConfig | None = None) -> FdrioConfig:
-    """Read a TOML configuration file over ``base`` (default: the paper's
-    configuration); ``None`` gives ``base`` itself."""
-    if path is None:
-        return copy.deepcopy(base) if base is not None else FdrioConfig()
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML of a configuration file (errors name the file)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path}: configuration file not found") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
-    return config_from_dict(data, str(path), base)
+
+
+def load_config(path: str | Path | None, base: FdrioConfig | None = None) -> FdrioConfig:
+    """Read a TOML configuration file over ``base`` (default: the paper's
+    configuration; a ``preset`` named in the file replaces it); ``None``
+    gives ``base`` itself."""
+    if path is None:
+        return copy.deepcopy(base) if base is not None else FdrioConfig()
+    return config_from_dict(read_config_file(path), str(path), base)
 
 
 def to_toml(config: FdrioConfig) -> str:
@@ -257,7 +348,13 @@ def to_toml(config: FdrioConfig) -> str:
 
 
 def validate(config: FdrioConfig) -> None:
-    """Reject values the method cannot run with, naming the key."""
+    """Reject values the method cannot run with, naming the key: first any
+    value that does not have its field's annotated type (a value set in code
+    or from a command-line flag is checked as a file's would be)."""
+    for section in dataclasses.fields(config):
+        values = getattr(config, section.name)
+        for f in dataclasses.fields(values):
+            _typed(values, f.name, getattr(values, f.name), section.name)
     r = config.radar
     if r.image_size < 16 or r.image_size % 2:
         raise ConfigError(f"radar.image_size must be an even number >= 16, got {r.image_size}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..config import ConfigError, FdrioConfig, load_config, validate
+from ..config import ConfigError, FdrioConfig, config_from_dict, read_config_file, validate
 from ..datasets.base import SequenceReader
 from ..presets import DEFAULT_PRESET, PRESETS, apply_preset
 
@@ -22,19 +22,33 @@ def add_sequence_arguments(parser: argparse.ArgumentParser, *, required: bool = 
                         help="stop at the first bad input file instead of skipping and counting it")
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """--preset, --config and --skip."""
-    parser.add_argument("--preset", choices=sorted(PRESETS), default=DEFAULT_PRESET,
-                        help=f"named configuration (default: {DEFAULT_PRESET}, the paper's exactly)")
+def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = DEFAULT_PRESET) -> None:
+    """--preset, --config and --skip; ``default_preset`` is the command's own
+    (kept apart from --preset so that a preset in the file can replace it)."""
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help=f"named configuration (default: {default_preset}; a preset named in the --config file replaces it)")
     parser.add_argument("--config", type=Path, metavar="FILE",
-                        help="TOML file overriding the preset (sections [radar], [kalman], [stream])")
+                        help="TOML file overriding the preset (sections [radar], [kalman], [stream]; may name its own preset)")
     parser.add_argument("--skip", type=int, metavar="N",
                         help="use every N-th radar scan (the paper uses 2 on Boreas)")
+    parser.set_defaults(default_preset=default_preset)
 
 
 def config_from_args(args: argparse.Namespace) -> FdrioConfig:
-    """The preset, then the file, then the command-line overrides."""
-    config = load_config(args.config, base=apply_preset(FdrioConfig(), args.preset))
+    """The configuration, lowest precedence first: the defaults; the preset
+    (the file's ``preset =`` if it names one, else --preset, else the
+    command's default); the file's keys; the command-line flags.
+
+    A --preset that contradicts the file's preset is an error, not a silent
+    choice. ``args.preset`` is set to the preset used, for the commands that
+    print or record it."""
+    data = read_config_file(args.config) if args.config is not None else {}
+    in_file = data.get("preset")
+    if args.preset is not None and in_file is not None and in_file != args.preset:
+        raise ConfigError(f"--preset {args.preset} contradicts preset = {in_file!r} in {args.config}: give one of them")
+    command_preset = args.preset or args.default_preset
+    config = config_from_dict(data, str(args.config), base=apply_preset(FdrioConfig(), command_preset))
+    args.preset = in_file if in_file is not None else command_preset  # a valid name: config_from_dict checked it
     if getattr(args, "skip", None) is not None:
         config.radar.skip = args.skip
     try:

@@ -75,9 +75,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_config_arguments(parser)
     # the showcase runs the best measured configuration; --preset paper runs the paper's
-    parser.set_defaults(preset=DEMO_PRESET)
+    add_config_arguments(parser, default_preset=DEMO_PRESET)
     parser.add_argument("--out", type=Path, default=Path("runs") / "demo", help="output folder (default: runs/demo)")
     parser.add_argument("--workers", type=int, help="scan-loading processes (default: one per CPU)")
     parser.set_defaults(func=run)
