@@ -2,12 +2,16 @@
 
 Why MCAP: one self-describing, indexed file holds every bus message of a run
 (replayable, evaluable) *and* channels a viewer understands, so a user drops
-the log into Foxglove and sees the car drive. Three Foxglove channels are
-written next to the raw messages, all JSON with the ``foxglove.*`` JSON
-schemas: the trajectory (``foxglove.PoseInFrame`` on ``/fdrio/pose``), the
-same pose as a transform ``world -> base_link`` on ``/tf`` (so the 3D panel
-follows the car), and a cartesian radar preview (``foxglove.CompressedImage``,
-PNG).
+the log into Foxglove and sees the car drive. Next to the raw messages go
+JSON channels with the ``foxglove.*`` JSON schemas: the trajectory
+(``foxglove.PoseInFrame`` on ``/fdrio/pose``, in REP-105's ``odom`` frame:
+see :mod:`fdrio.ros2.frames`), a trail of the recent poses
+(``foxglove.PosesInFrame`` on ``/fdrio/trail``), a cartesian radar preview
+(``foxglove.CompressedImage``, PNG), and the filter state with its gyro bias
+(``fdrio.FilterState`` on ``/fdrio/state``, for plots). ROS 2 channels
+(schema encoding ``ros2msg``, message encoding ``cdr``) carry what
+:class:`fdrio.ros2.view.RosView` makes: ``/tf``, ``/tf_static``,
+``/fdrio/odom`` and ``/imu``, which ROS 2 tools and Foxglove read as such.
 
 Why the care about crashes: a vehicle loses power, a container is killed. The
 file is chunked and every finished chunk goes straight to the kernel (no
@@ -50,12 +54,19 @@ from numpy.typing import NDArray
 from .datasets.base import DatasetError, PoseSeries
 from .datasets.png import encode_gray_png
 from .geometry import wrap_angle
+from .messages import MessageError, Pose, decode
+from .ros2.frames import BASE_LINK, MAP, ODOM, OdomFrame, quaternion_yaw
+from .ros2.messages import time_parts
+from .ros2.typesupport import TF_MESSAGE, deserialize, message_definition
+from .ros2.view import TF_STATIC_TOPIC
 
 POSE_TOPIC = "/fdrio/pose"
-TF_TOPIC = "/tf"
+TRAIL_TOPIC = "/fdrio/trail"
+STATE_TOPIC = "/fdrio/state"
 PREVIEW_TOPIC = "/fdrio/radar/preview"
-WORLD_FRAME = "world"
-BODY_FRAME = "base_link"
+BODY_FRAME = BASE_LINK
+#: schema name of the raw pose messages (fdrio.messages.Pose)
+RAW_POSE_SCHEMA = Pose.SCHEMA
 #: message encoding of the raw bus messages (fdrio.messages' codec)
 RAW_ENCODING = MessageEncoding.MessagePack
 
@@ -104,33 +115,33 @@ def _object_schema(title: str, description: str, properties: dict[str, Any]) -> 
     return {"title": title, "description": description, "type": "object", "properties": properties}
 
 
-#: the three Foxglove schemas this module writes, by schema name
+def _pose_schema() -> dict[str, Any]:
+    return _object_schema(
+        "foxglove.Pose",
+        "Pose in 3D space",
+        {
+            "position": _vector3("Point denoting position in 3D space"),
+            "orientation": _quaternion("Quaternion denoting orientation in 3D space"),
+        },
+    )
+
+
+_FRAME_ID = {"type": "string", "description": "Frame of reference for pose position and orientation"}
+
+#: the Foxglove schemas this module writes, by schema name
 FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": _object_schema(
         "foxglove.PoseInFrame",
         "A timestamped pose for an object or reference frame in 3D space",
+        {"timestamp": _time_schema("Timestamp of pose"), "frame_id": _FRAME_ID, "pose": _pose_schema()},
+    ),
+    "foxglove.PosesInFrame": _object_schema(
+        "foxglove.PosesInFrame",
+        "An array of timestamped poses for an object or reference frame in 3D space",
         {
             "timestamp": _time_schema("Timestamp of pose"),
-            "frame_id": {"type": "string", "description": "Frame of reference for pose position and orientation"},
-            "pose": _object_schema(
-                "foxglove.Pose",
-                "Pose in 3D space",
-                {
-                    "position": _vector3("Point denoting position in 3D space"),
-                    "orientation": _quaternion("Quaternion denoting orientation in 3D space"),
-                },
-            ),
-        },
-    ),
-    "foxglove.FrameTransform": _object_schema(
-        "foxglove.FrameTransform",
-        "A transform between two reference frames in 3D space",
-        {
-            "timestamp": _time_schema("Timestamp of transform"),
-            "parent_frame_id": {"type": "string", "description": "Name of the parent frame"},
-            "child_frame_id": {"type": "string", "description": "Name of the child frame"},
-            "translation": _vector3("Translation component of the transform"),
-            "rotation": _quaternion("Rotation component of the transform"),
+            "frame_id": _FRAME_ID,
+            "poses": {"type": "array", "items": _pose_schema(), "description": "Poses in 3D space"},
         },
     ),
     "foxglove.CompressedImage": _object_schema(
@@ -144,23 +155,33 @@ FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
         },
     ),
 }
-_SCHEMA_BYTES = {name: json.dumps(schema).encode() for name, schema in FOXGLOVE_SCHEMAS.items()}
+#: fdrio's own JSON schema: the filter state after each event, for Foxglove's Plot panel
+FILTER_STATE_FIELDS = ("vx", "vy", "wz", "ax", "ay", "gyro_bias")
+FILTER_STATE_SCHEMA: dict[str, Any] = _object_schema(
+    "fdrio.FilterState",
+    "The Kalman filter state [vx, vy, wz, ax, ay] (body frame, m/s, rad/s, m/s^2) and the gyro bias it removes (rad/s)",
+    {"timestamp": _time_schema("Time of the event"), **{name: {"type": "number"} for name in FILTER_STATE_FIELDS}},
+)
+_SCHEMA_BYTES = {
+    name: json.dumps(schema).encode()
+    for name, schema in {**FOXGLOVE_SCHEMAS, "fdrio.FilterState": FILTER_STATE_SCHEMA}.items()
+}
+#: ROS 2 channels in an MCAP (as rosbag2 writes them)
+ROS2_SCHEMA_ENCODING = "ros2msg"
+ROS2_MESSAGE_ENCODING = "cdr"
 
 
 def _foxglove_time(t: float) -> dict[str, int]:
-    """Float seconds -> ``{"sec", "nsec"}``; exact back to the float for epoch times.
+    """Float seconds -> ``{"sec", "nsec"}``, exact back to the float (:func:`fdrio.ros2.messages.time_parts`)."""
+    sec, nsec = time_parts(t)
+    return {"sec": sec, "nsec": nsec}
 
-    ``t - floor(t)`` is exact in floating point, and a nanosecond is far below
-    the spacing of float seconds near 1.6e9, so ``sec + nsec * 1e-9`` gives the
-    same float back.
-    """
-    if not math.isfinite(t) or t < 0:
-        raise ValueError(f"timestamp must be a finite, non-negative number of seconds, got {t!r}")
-    sec = math.floor(t)
-    nsec = round((t - sec) * 1e9)
-    if nsec == 1_000_000_000:
-        sec, nsec = sec + 1, 0
-    return {"sec": int(sec), "nsec": int(nsec)}
+
+def _pose_json(x: float, y: float, yaw: float) -> dict[str, Any]:
+    return {
+        "position": {"x": float(x), "y": float(y), "z": 0.0},
+        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)},
+    }
 
 
 def _time_ns(stamp: dict[str, int]) -> int:
@@ -196,11 +217,25 @@ class _KernelFile:
         return self._position
 
     def flush(self) -> None:
-        """Nothing is buffered here; durability against power loss is ``fsync``'s job in ``close``."""
+        """Nothing is buffered here; durability against power loss is :meth:`sync`'s job."""
+
+    def sync(self) -> None:
+        os.fsync(self._fd)
 
     def close(self) -> None:
         os.fsync(self._fd)
         os.close(self._fd)
+
+
+def unused_path(path: str | Path) -> Path:
+    """``path``, or where a file is there ``<stem>.1<suffix>``, ``<stem>.2<suffix>``, ...:
+    a restarted logger opens a new log and never overwrites its previous life's."""
+    path = Path(path)
+    candidate, n = path, 0
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.stem}.{n}{path.suffix}")
+    return candidate
 
 
 class RunLogWriter:
@@ -259,23 +294,32 @@ class RunLogWriter:
         """Log one bus message as it travelled (msgpack), on a channel named by its key."""
         return self._write(topic, schema_name, SchemaEncoding.SelfDescribing, b"", RAW_ENCODING, payload, log_time_ns)
 
-    def pose(self, t: float, x: float, y: float, yaw: float) -> bool:
-        """Log a body pose in the world frame on the pose channel and on ``/tf``."""
+    def pose(self, t: float, x: float, y: float, yaw: float, frame_id: str = ODOM) -> bool:
+        """Log a base_link pose on the pose channel (in ``odom`` unless told otherwise).
+
+        Where the log has no ``map -> odom`` on ``/tf_static``, map and odom
+        coincide for :func:`read_poses`."""
         stamp = _foxglove_time(t)
-        position = {"x": float(x), "y": float(y), "z": 0.0}
-        orientation = {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)}
-        pose_msg = {"timestamp": stamp, "frame_id": WORLD_FRAME, "pose": {"position": position, "orientation": orientation}}
-        tf_msg = {
-            "timestamp": stamp,
-            "parent_frame_id": WORLD_FRAME,
-            "child_frame_id": BODY_FRAME,
-            "translation": position,
-            "rotation": orientation,
-        }
-        time_ns = _time_ns(stamp)
-        return self._write_json(POSE_TOPIC, "foxglove.PoseInFrame", pose_msg, time_ns) and self._write_json(
-            TF_TOPIC, "foxglove.FrameTransform", tf_msg, time_ns
-        )
+        message = {"timestamp": stamp, "frame_id": frame_id, "pose": _pose_json(x, y, yaw)}
+        return self._write_json(POSE_TOPIC, "foxglove.PoseInFrame", message, _time_ns(stamp))
+
+    def trail(self, t: float, poses: Iterable[tuple[float, float, float]], frame_id: str = ODOM) -> bool:
+        """Log recent poses as one ``foxglove.PosesInFrame`` (the 3D panel draws it as a line)."""
+        stamp = _foxglove_time(t)
+        message = {"timestamp": stamp, "frame_id": frame_id, "poses": [_pose_json(*p) for p in poses]}
+        return self._write_json(TRAIL_TOPIC, "foxglove.PosesInFrame", message, _time_ns(stamp))
+
+    def filter_state(self, t: float, values: dict[str, float]) -> bool:
+        """Log the filter state (``FILTER_STATE_FIELDS``) on the state channel."""
+        stamp = _foxglove_time(t)
+        message = {"timestamp": stamp, **{name: float(values[name]) for name in FILTER_STATE_FIELDS}}
+        return self._write_json(STATE_TOPIC, "fdrio.FilterState", message, _time_ns(stamp))
+
+    def ros2(self, topic: str, typename: str, data: bytes, t: float) -> bool:
+        """Log one CDR-serialized ROS 2 message (``pkg/msg/Name``) on a ROS 2 channel at sensor time ``t``."""
+        schema = message_definition(typename).encode()
+        time_ns = _time_ns(_foxglove_time(t))
+        return self._write(topic, typename, ROS2_SCHEMA_ENCODING, schema, ROS2_MESSAGE_ENCODING, data, time_ns)
 
     def radar_preview(self, t: float, image_u8: NDArray[np.uint8]) -> bool:
         """Log a grayscale preview image (PNG inside ``foxglove.CompressedImage``)."""
@@ -287,6 +331,19 @@ class RunLogWriter:
             "format": "png",
         }
         return self._write_json(PREVIEW_TOPIC, "foxglove.CompressedImage", message, _time_ns(stamp))
+
+    def sync(self) -> bool:
+        """Close the open chunk and fsync the file, so everything logged so
+        far survives a crash or a power cut (the logger calls it every
+        ``stream.fsync_seconds``); False when closed or inside a write."""
+        with self._lock:
+            if self._closed or self._busy:
+                return False
+            if self._pending:
+                self._writer.flush()
+                self._chunk_closed()
+            self._file.sync()
+            return True
 
     def metadata(self, name: str, values: dict[str, str]) -> bool:
         """Record key-value facts about the run (configuration, sequence) as an MCAP metadata record."""
@@ -538,12 +595,21 @@ class RunLogReader:
 
 
 def read_poses(path: str | Path) -> PoseSeries:
-    """The trajectory of a run log: the pose channel, in file order, yaw wrapped to [-pi, pi).
+    """The trajectory of a run log in the dataset's world (``map``), yaw wrapped to [-pi, pi).
 
-    Works on an unfinished log too (every whole chunk). ``stamps`` is left
-    empty: a log has no dataset stamps of its own.
+    The raw pose messages (``fdrio.Pose``, exactly as the fusion sent them),
+    where the log has them: the finite ones, in file order (a diverged pose
+    or a foreign payload on the pose key is left out, as the logger leaves it
+    out of the pose channel). A log without
+    them (written with :meth:`RunLogWriter.pose` alone) gives its pose
+    channel composed with the ``map -> odom`` transform on ``/tf_static``
+    (none: the two frames coincide). Works on an unfinished log too (every
+    whole chunk). ``stamps`` is left empty: a log has no dataset stamps.
     """
     reader = RunLogReader(path)
+    raw = _raw_poses(reader)
+    if raw is not None:
+        return raw
     t, x, y, yaw = [], [], [], []
     for index, message in enumerate(reader.messages([POSE_TOPIC])):
         try:
@@ -556,8 +622,43 @@ def read_poses(path: str | Path) -> PoseSeries:
         except (ValueError, KeyError, TypeError) as err:
             raise RunLogError(f"{reader.path}: {POSE_TOPIC} message {index}: not a foxglove.PoseInFrame: {err!r}") from None
     if not t:
-        raise RunLogError(f"{reader.path}: no poses on {POSE_TOPIC}")
-    return PoseSeries(np.array(t), np.array(x), np.array(y), wrap_angle(np.array(yaw)))
+        raise RunLogError(f"{reader.path}: no poses on {POSE_TOPIC} and no raw {RAW_POSE_SCHEMA} messages")
+    frame = _odom_frame(reader)
+    if frame is None:
+        return PoseSeries(np.array(t), np.array(x), np.array(y), wrap_angle(np.array(yaw)))
+    return PoseSeries(np.array(t), *frame.to_map_arrays(x, y, yaw))
+
+
+def _raw_poses(reader: RunLogReader) -> PoseSeries | None:
+    """The finite raw ``fdrio.Pose`` messages, or ``None`` where the log has none."""
+    rows: list[tuple[float, float, float, float]] = []
+    for message in reader.messages():
+        if message.schema_name != RAW_POSE_SCHEMA:
+            continue
+        try:
+            pose = decode(message.data)
+        except MessageError:
+            continue  # a foreign payload the logger kept as evidence (it shares the key's channel)
+        if isinstance(pose, Pose) and all(math.isfinite(v) for v in (pose.t, pose.x, pose.y, pose.yaw)):
+            rows.append((pose.t, pose.x, pose.y, pose.yaw))
+    if not rows:
+        return None
+    t, x, y, yaw = (np.array(column) for column in zip(*rows))
+    return PoseSeries(t, x, y, wrap_angle(yaw))
+
+
+def _odom_frame(reader: RunLogReader) -> OdomFrame | None:
+    """The log's ``map -> odom`` (the first on ``/tf_static``), ``None`` where it has none."""
+    for message in reader.messages([TF_STATIC_TOPIC]):
+        try:
+            transforms = deserialize(message.data, TF_MESSAGE).transforms
+        except ValueError as err:
+            raise RunLogError(f"{reader.path}: {TF_STATIC_TOPIC}: {err}") from None
+        for tr in transforms:
+            if (tr.header.frame_id, tr.child_frame_id) == (MAP, ODOM):
+                q = tr.transform.rotation
+                return OdomFrame((tr.transform.translation.x, tr.transform.translation.y, float(quaternion_yaw(q.z, q.w))))
+    return None
 
 
 def summarize(path: str | Path) -> dict[str, Any]:

@@ -16,7 +16,8 @@ import pytest
 from mcap.reader import make_reader
 
 from fdrio import messages as m
-from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, TF_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
+from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
+from fdrio.ros2.view import TF_STATIC_TOPIC, TF_TOPIC
 from fdrio.services.logger import LogRecorder
 
 T0 = 1_630_000_000.0
@@ -65,7 +66,7 @@ def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_p
     assert recorder.rejected == 2 and recorder.bad_poses == 1 and recorder.previews == 3  # scans 0, 5, 10
     assert _topics(path) == {
         KEYS.status("replay"): 1, KEYS.init: 1, KEYS.scan: 12, KEYS.pose: 22, KEYS.imu: 1, KEYS.eos: 2,
-        POSE_TOPIC: 20, TF_TOPIC: 20, PREVIEW_TOPIC: 3,
+        POSE_TOPIC: 20, TF_TOPIC: 20, TF_STATIC_TOPIC: 1, PREVIEW_TOPIC: 3,
     }
     raw = {msg.topic: msg for msg in RunLogReader(path).messages([KEYS.scan, KEYS.imu, KEYS.status("replay")])}
     assert raw[KEYS.scan].schema_name == "fdrio.RadarScan" and raw[KEYS.scan].message_encoding == "msgpack"

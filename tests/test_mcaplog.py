@@ -21,7 +21,6 @@ from fdrio.mcaplog import (
     FOXGLOVE_SCHEMAS,
     POSE_TOPIC,
     PREVIEW_TOPIC,
-    TF_TOPIC,
     RunLogError,
     RunLogReader,
     RunLogWriter,
@@ -63,10 +62,10 @@ def test_log_reads_back_with_the_mcap_library_with_crcs_validated(tmp_path: Path
     assert [m.data for _, _, m in got] == payloads
     assert {(s.name, c.message_encoding) for s, c, _ in got} == {("fdrio.Imu", "msgpack")}
     counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
-    assert counts == {IMU_TOPIC: 50, POSE_TOPIC: 50, TF_TOPIC: 50, PREVIEW_TOPIC: 1}
+    assert counts == {IMU_TOPIC: 50, POSE_TOPIC: 50, PREVIEW_TOPIC: 1}
     # The linear reader also checks the data-section CRC in DataEnd.
     with open(path, "rb") as f:
-        assert sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages()) == 151
+        assert sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages()) == 101
 
 
 def _same_fields(message: object, schema: dict) -> None:
@@ -82,7 +81,7 @@ def test_foxglove_channels_decode_with_their_json_schemas(tmp_path: Path) -> Non
     _, preview = _write_run(path, n=5)
     seen = set()
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages(topics=[POSE_TOPIC, TF_TOPIC, PREVIEW_TOPIC]):
+        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages(topics=[POSE_TOPIC, PREVIEW_TOPIC]):
             assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
             schema_doc = json.loads(schema.data)
             assert schema_doc == FOXGLOVE_SCHEMAS[schema.name]
@@ -95,9 +94,9 @@ def test_foxglove_channels_decode_with_their_json_schemas(tmp_path: Path) -> Non
                 assert decoded["format"] == "png"
                 image = cv2.imdecode(np.frombuffer(base64.b64decode(decoded["data"]), np.uint8), cv2.IMREAD_UNCHANGED)
                 np.testing.assert_array_equal(image, preview)
-            if channel.topic == TF_TOPIC:
-                assert (decoded["parent_frame_id"], decoded["child_frame_id"]) == ("world", "base_link")
-    assert seen == {POSE_TOPIC, TF_TOPIC, PREVIEW_TOPIC}
+            if channel.topic == POSE_TOPIC:
+                assert decoded["frame_id"] == "odom"  # REP-105: the trajectory lives in odom
+    assert seen == {POSE_TOPIC, PREVIEW_TOPIC}
 
 
 def test_pose_orientation_is_a_ccw_rotation_about_z(tmp_path: Path) -> None:
@@ -105,12 +104,12 @@ def test_pose_orientation_is_a_ccw_rotation_about_z(tmp_path: Path) -> None:
     with RunLogWriter(path) as log:
         log.pose(T0, 1.0, 2.0, math.pi / 2)  # facing +y (left)
     with open(path, "rb") as f:
-        (_, _, message), (_, _, tf) = list(make_reader(f).iter_messages())
+        ((_, _, message),) = list(make_reader(f).iter_messages())
     pose = json.loads(message.data)
-    assert pose["frame_id"] == "world"
+    assert pose["frame_id"] == "odom"
     q = pose["pose"]["orientation"]
     assert (q["x"], q["y"]) == (0.0, 0.0) and q["z"] == pytest.approx(math.sqrt(0.5)) and q["w"] == pytest.approx(math.sqrt(0.5))
-    assert json.loads(tf.data)["translation"] == pose["pose"]["position"] == {"x": 1.0, "y": 2.0, "z": 0.0}
+    assert pose["pose"]["position"] == {"x": 1.0, "y": 2.0, "z": 0.0}
 
 
 def test_read_poses_returns_exactly_what_was_written(tmp_path: Path) -> None:
@@ -132,9 +131,9 @@ def test_chunks_close_by_age_so_a_slow_stream_is_durable(tmp_path: Path) -> None
     log = RunLogWriter(path, chunk_size=1 << 30, max_chunk_s=1.0)
     for i in range(50):  # 10 Hz for 5 s: never fills a chunk by size
         log.pose(T0 + 0.1 * i, i, 0.0, 0.0)
-    assert log.durable_messages >= 2 * 40
+    assert log.durable_messages >= 40
     log.close()
-    assert log.durable_messages == 100
+    assert log.durable_messages == 50
     assert summarize(path)["chunks"] >= 4
 
 

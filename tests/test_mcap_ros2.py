@@ -1,0 +1,102 @@
+"""The MCAP log's ROS 2 channels, read back with an independent ROS 2 decoder (mcap-ros2-support).
+
+A short simulated drive through ``fdrio up`` (the ``demo_run`` fixture): the
+ROS 2 channels are ros2msg/cdr, the Odometry poses composed with ``map ->
+odom`` from ``/tf_static`` are the poses ``fdrio run`` writes to
+``poses_tum.txt``, the trajectory starts at odom's origin, and ``/imu``
+carries the IMU samples the replay sent.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from fdrio import messages as m
+from fdrio.evaluation.formats import read_trajectory
+from fdrio.mcaplog import RunLogReader, read_poses
+from fdrio.ros2.frames import OdomFrame
+
+ROS_TOPICS = {
+    "/fdrio/odom": "nav_msgs/msg/Odometry",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/imu": "sensor_msgs/msg/Imu",
+}
+
+
+def _decoded(mcap: Path, topic: str) -> list:
+    with open(mcap, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [ros for _, _, _, ros in reader.iter_decoded_messages(topics=[topic])]
+
+
+def _stamp(header) -> float:
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def _yaw(q) -> float:
+    return 2.0 * np.arctan2(q.z, q.w)
+
+
+def test_ros2_channels_are_ros2msg_cdr_with_their_types(demo_run: dict[str, Path]) -> None:
+    with open(demo_run["mcap"], "rb") as f:
+        summary = make_reader(f).get_summary()
+    channels = {c.topic: c for c in summary.channels.values()}
+    for topic, typename in ROS_TOPICS.items():
+        schema = summary.schemas[channels[topic].schema_id]
+        assert (schema.name, schema.encoding, channels[topic].message_encoding) == (typename, "ros2msg", "cdr")
+        assert b"MSG: std_msgs/Header" in schema.data  # the dependencies travel with the definition
+
+
+def test_odometry_in_odom_composed_with_map_to_odom_gives_the_offline_poses(demo_run: dict[str, Path]) -> None:
+    (static,) = _decoded(demo_run["mcap"], "/tf_static")
+    transforms = {(tr.header.frame_id, tr.child_frame_id): tr.transform for tr in static.transforms}
+    assert set(transforms) == {("map", "odom"), ("base_link", "radar")}
+    radar = transforms[("base_link", "radar")].rotation  # Boreas: radar x forward, y right, z down
+    assert (radar.x, radar.y, radar.z, radar.w) == pytest.approx((1.0, 0.0, 0.0, 0.0))
+    to_map = transforms[("map", "odom")]
+    frame = OdomFrame((to_map.translation.x, to_map.translation.y, _yaw(to_map.rotation)))
+
+    odometry = _decoded(demo_run["mcap"], "/fdrio/odom")
+    assert {(o.header.frame_id, o.child_frame_id) for o in odometry} == {("odom", "base_link")}
+    t = np.array([_stamp(o.header) for o in odometry])
+    odom = np.array([[o.pose.pose.position.x, o.pose.pose.position.y, _yaw(o.pose.pose.orientation)] for o in odometry])
+    assert np.hypot(*odom[0, :2]) < 0.5 and abs(odom[0, 2]) < 0.01  # REP-105: odom starts at the origin
+    world = np.c_[frame.to_map_arrays(odom[:, 0], odom[:, 1], odom[:, 2])]
+
+    offline = read_trajectory(demo_run["run"] / "poses_tum.txt")
+    assert len(offline) == len(odometry) > 100
+    np.testing.assert_allclose(t, offline.t, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(world[:, :2], np.c_[offline.x, offline.y], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (world[:, 2] - offline.yaw))), 0.0, atol=1e-9)
+    # fdrio evaluate reads the same trajectory from the log
+    logged = read_poses(demo_run["mcap"])
+    np.testing.assert_allclose(np.c_[logged.x, logged.y], np.c_[offline.x, offline.y], rtol=0, atol=1e-6)
+
+
+def test_odometry_twist_is_the_filter_state_with_its_covariance(demo_run: dict[str, Path]) -> None:
+    states = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/state"])]
+    odometry = _decoded(demo_run["mcap"], "/fdrio/odom")
+    assert len(states) == len(odometry)
+    for state, o in zip(states, odometry):
+        twist = o.twist.twist
+        assert (twist.linear.x, twist.linear.y, twist.angular.z) == tuple(state.state[:3])
+        covariance = np.asarray(o.twist.covariance).reshape(6, 6)
+        np.testing.assert_array_equal(covariance[np.ix_((0, 1, 5), (0, 1, 5))], state.covariance[:3, :3])
+        assert not covariance[[2, 3, 4]].any() and not np.asarray(o.pose.covariance).any()
+    assert np.all(np.diag(states[-1].covariance)[:3] > 0)
+
+
+def test_imu_channel_carries_the_replayed_samples(demo_run: dict[str, Path]) -> None:
+    raw = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/imu"])]
+    imu = _decoded(demo_run["mcap"], "/imu")
+    assert len(imu) == len(raw) > 100
+    np.testing.assert_allclose([_stamp(i.header) for i in imu], [s.t for s in raw], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal([[i.angular_velocity.z, i.linear_acceleration.x, i.linear_acceleration.y] for i in imu],
+                                  [[s.wz, s.ax, s.ay] for s in raw])
+    assert {i.header.frame_id for i in imu} == {"base_link"} and imu[0].orientation_covariance[0] == -1.0
