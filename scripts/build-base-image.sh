@@ -15,19 +15,37 @@
 # libraries (checked with `import cv2, pyfftw, zenoh` and a matplotlib PNG
 # inside this image), so no libgl/libglib is needed. Add any to EXTRA_PACKAGES.
 #
-# Usage: scripts/build-base-image.sh [--force]
+# Usage: scripts/build-base-image.sh [--force] [MIRROR=URL]
+#   MIRROR   the Debian archive to debootstrap from (also read from the
+#            environment); default: the one this host's apt sources name
+#            (scripts/debian-mirror.sh). No mirror is written into the project.
 # Env:   FDRIO_BASE_IMAGE (default fdrio-base:bookworm)
-#        FDRIO_DEBIAN_MIRROR (default: the Debian mirror apt uses on this host)
 set -euo pipefail
 
 IMAGE="${FDRIO_BASE_IMAGE:-fdrio-base:bookworm}"
 PACKAGES="python3,python3-venv,ca-certificates"
 EXTRA_PACKAGES=""
+FORCE=0
+MIRROR="${MIRROR:-}"
+for arg in "$@"; do
+    case "$arg" in
+        --force) FORCE=1 ;;
+        MIRROR=*) MIRROR="${arg#MIRROR=}" ;;
+        *) echo "usage: $0 [--force] [MIRROR=URL]" >&2; exit 2 ;;
+    esac
+done
 
-if [[ "${1:-}" != "--force" ]] && docker image inspect "$IMAGE" > /dev/null 2>&1; then
+if ((!FORCE)) && docker image inspect "$IMAGE" > /dev/null 2>&1; then
     echo "build-base-image: $IMAGE already exists (--force to rebuild)"
     exit 0
 fi
+if [[ -z "$MIRROR" ]]; then
+    if ! MIRROR="$("$(dirname "${BASH_SOURCE[0]}")/debian-mirror.sh")"; then
+        echo "build-base-image: this host's apt sources name no Debian archive; give one: $0 MIRROR=URL" >&2
+        exit 1
+    fi
+fi
+
 if ! command -v debootstrap > /dev/null; then
     # A fresh CI machine has apt and root but not debootstrap.
     if [[ "$(id -u)" == 0 ]] && command -v apt-get > /dev/null; then
@@ -38,17 +56,6 @@ if ! command -v debootstrap > /dev/null; then
         exit 1
     fi
 fi
-
-# The Debian mirror apt is configured with: a one-line `deb URL bookworm ...`
-# entry or a deb822 `URIs:` field (skipping the security archive).
-apt_mirror() {
-    local files=(/etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.list.d/*.sources)
-    { cat "${files[@]}" 2> /dev/null || true; } \
-        | sed -nE 's/^deb +(\[[^]]*\] +)?(https?:[^ ]+) +bookworm( |$).*/\2/p; s/^URIs: *(https?:[^ ]+).*/\1/p' \
-        | grep -v -- '-security' | grep -i debian | sed -n 1p || true
-}
-MIRROR="${FDRIO_DEBIAN_MIRROR:-$(apt_mirror)}"
-MIRROR="${MIRROR:-http://deb.debian.org/debian}"
 
 ROOTFS="$(mktemp -d)/rootfs"
 trap 'rm -rf "$(dirname "$ROOTFS")"' EXIT
