@@ -58,7 +58,8 @@ class RosView:
     def feed(self, message: Message) -> list[RosOutput]:
         """The ROS 2 messages this bus message makes (none for most kinds)."""
         if isinstance(message, Init):
-            return self._start((message.x, message.y, message.yaw), radar_mount(message.format_name), message.t)
+            self.frame = OdomFrame((message.x, message.y, message.yaw))
+            return [self._statics(self.frame, radar_mount(message.format_name), message.t)]
         if isinstance(message, State):
             self._state = message
             return []
@@ -75,16 +76,19 @@ class RosView:
             return None
         return self.frame.to_odom(pose)
 
-    def _start(self, origin: Pose2, mount: Transform | None, t: float) -> list[RosOutput]:
-        self.frame = OdomFrame(origin)
-        statics = [self.frame.transform] + ([mount] if mount is not None else [])
-        return [self._out(TF_STATIC_TOPIC, TF_MESSAGE, t, ros.tf_message(t, statics))]
+    def _statics(self, frame: OdomFrame, mount: Transform | None, t: float) -> RosOutput:
+        statics = [frame.transform] + ([mount] if mount is not None else [])
+        return self._out(TF_STATIC_TOPIC, TF_MESSAGE, t, ros.tf_message(t, statics))
 
     def _pose(self, message: Pose) -> list[RosOutput]:
-        if not all(math.isfinite(v) for v in (message.t, message.x, message.y, message.yaw)):
+        world = (message.x, message.y, message.yaw)
+        if not all(math.isfinite(v) for v in (message.t, *world)):
             return []
-        out = [] if self.frame is not None else self._start((message.x, message.y, message.yaw), None, message.t)
-        pose = self.frame.to_odom((message.x, message.y, message.yaw))  # type: ignore[union-attr]  # set just above
+        out, frame = [], self.frame
+        if frame is None:  # no initial pose came: the first pose fixes odom
+            frame = self.frame = OdomFrame(world)
+            out.append(self._statics(frame, None, message.t))
+        pose = frame.to_odom(world)
         out.append(self._out(TF_TOPIC, TF_MESSAGE, message.t, ros.tf_message(message.t, [ros.base_link_transform(pose)])))
         state = self._state
         if state is None or state.t != message.t:
