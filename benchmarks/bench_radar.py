@@ -3,6 +3,8 @@
 ``--oxford``, the accuracy of each trap fix on the real Oxford pairs and the
 diagnosis of their translation error (range resolution, bin centre, image
 resolution, cross-power weighting, motion distortion, image regions).
+Motion distortion is removed with the library's own de-skew
+(:mod:`fdrio.radar.motion`) at the ground truth's velocities.
 
 Why the accuracy part stays here: it needs a real Oxford folder with ground
 truth, and it compares intermediate configurations that only matter while
@@ -22,20 +24,24 @@ import numpy as np
 from fdrio.bench import bench_radar
 from fdrio.config import RadarConfig
 from fdrio.datasets.constants import BOREAS_OLD
-from fdrio.datasets.base import RadarScan
 from fdrio.datasets.oxford import OxfordReader, frd_to_flu
+from fdrio.radar.motion import Deskewer, SweepTiming
 from fdrio.radar.odometry import RadarFrontEnd, build_window, refined_radar_config
-from fdrio.radar.polar import azimuth_row_lookup, pixel_coordinates
+from fdrio.radar.polar import pixel_coordinates
 from fdrio.radar.translation import TranslationEstimator, turn_image
 
 
 def accuracy_configs() -> dict[str, RadarConfig]:
-    """The paper's configuration, each trap fix added in turn, and the refined one."""
+    """The paper's configuration (its 2-D rotation correlation), the same
+    with the radii summed first (the refined preset's 1-D correlation), each
+    trap fix added to that in turn, and the refined configuration."""
     paper = RadarConfig()
-    window = dataclasses.replace(paper, window="disc", near_range_mask=10.0)
+    radial_sum = dataclasses.replace(paper, rotation_correlation="radial_sum")
+    window = dataclasses.replace(radial_sum, window="disc", near_range_mask=10.0)
     fourier_mellin = dataclasses.replace(window, rotation_angular_cutoff=0.1, rotation_whitening=0.0, peak_refinement="parabolic")
     return {
         "paper": paper,
+        "paper, radii summed (1-D correlation)": radial_sum,
         "+disc window, near mask": window,
         "+angular cutoff, whitening 0, parabolic": fourier_mellin,
         "refined (+angle search, low-pass)": refined_radar_config(),
@@ -73,27 +79,6 @@ def oxford_pair_errors(root: str | Path, resolution: float = BOREAS_OLD.cart_res
 def _truth(root: Path) -> list[tuple[float, float, float]]:
     with open(root / "radar_odometry.csv") as f:
         return [frd_to_flu(float(r["x"]), float(r["y"]), float(r["yaw"])) for r in csv.DictReader(f)]
-
-
-def motion_compensated_image(scan: RadarScan, velocity: tuple[float, float, float], size: int, resolution: float) -> np.ndarray:
-    """The scan's cartesian image with every azimuth moved to the pose at the
-    scan time, for a constant body velocity (vx, vy, wz) over the sweep (each
-    pixel's azimuth time found by two fixed-point steps)."""
-    vx, vy, wz = velocity
-    x, y_right = pixel_coordinates(size, resolution)
-    y = -y_right
-    rows = np.arange(scan.n_azimuths, dtype=np.float64)
-    v = azimuth_row_lookup(scan.azimuths, np.mod(np.arctan2(y_right, x), 2.0 * np.pi))
-    for _ in range(2):
-        dt = np.interp(np.clip(v - 1.0, 0, scan.n_azimuths - 1), rows, scan.azimuth_times) - scan.timestamp
-        c, s = np.cos(wz * dt), np.sin(wz * dt)
-        px, py = x - vx * dt, y - vy * dt
-        xs, ys = c * px + s * py, -s * px + c * py
-        v = azimuth_row_lookup(scan.azimuths, np.mod(np.arctan2(-ys, xs), 2.0 * np.pi))
-    u = np.maximum((np.hypot(xs, ys) - scan.range_offset) / scan.range_resolution, 0.0).astype(np.float32)
-    power = scan.power.astype(np.float32) / 255.0
-    padded = np.concatenate((power[-1:], power, power[:1]), axis=0)
-    return cv2.remap(padded, u, v.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
 
 def translation_diagnostics(root: str | Path) -> list[dict]:
@@ -136,9 +121,10 @@ def translation_diagnostics(root: str | Path) -> list[dict]:
     for size, cart in ((1280, res / 2.0), (320, res * 2.0)):
         rows.append(row(f"image {size} px at {cart:.4f} m/px", registered(dataclasses.replace(base, image_size=size), cart)))
     rows.append(row("no Gaussian cross-power weighting", registered(dataclasses.replace(base, correlation_lowpass=0.0), res)))
-    compensated = [motion_compensated_image(s, tuple(v), base.image_size, res) for s, v in zip(scans, velocity)]
-    rows.append(row("motion-compensated with the true velocities", registered(base, res, compensated)))
     images = [fe.cartesian(s) for s in scans]
+    deskew = Deskewer(base.image_size, res, base.turn_interpolation)
+    compensated = [deskew(im, SweepTiming.of_scan(s), tuple(v)) for im, s, v in zip(images, scans, velocity)]
+    rows.append(row("motion-compensated with the true velocities", registered(base, res, compensated)))
     x, y_right = pixel_coordinates(base.image_size, res)
     window = build_window(base, base.image_size, res)
     for name, mask in (("region front", x > 0), ("region back", x < 0), ("region left", y_right < 0), ("region right", y_right > 0)):

@@ -61,6 +61,11 @@ class RadarConfig:
     #: only (paper), 0 = plain cross-correlation (the strong, scene-made
     #: spectral lines outweigh the noise-like rest; more robust on real scans)
     rotation_whitening: float = 1.0
+    #: how the rotation step phase-correlates the polar images: "2d" (the
+    #: paper: 2-D phase correlation over radius x angle, the radius shift
+    #: ignored) or "radial_sum" (the cross-power summed over the radii
+    #: first: a 1-D correlation along the angle, about a tenth of the cost)
+    rotation_correlation: str = "2d"
     #: refine the Fourier-Mellin angle: "none" (paper) or "translation_peak"
     #: (search the angle that maximises the translation correlation peak
     #: around the coarse one: the trap fix that uses the whole image)
@@ -362,6 +367,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.angular_upsample must be >= 1, got {r.angular_upsample}")
     if r.window not in ("none", "hann", "disc"):
         raise ConfigError(f"radar.window must be 'none', 'hann' or 'disc', got {r.window!r}")
+    if r.rotation_correlation not in ("2d", "radial_sum"):
+        raise ConfigError(f"radar.rotation_correlation must be '2d' or 'radial_sum', got {r.rotation_correlation!r}")
     if r.rotation_refinement not in ("none", "translation_peak"):
         raise ConfigError(f"radar.rotation_refinement must be 'none' or 'translation_peak', got {r.rotation_refinement!r}")
     if not 0.0 < r.rotation_angular_cutoff <= 1.0:

@@ -13,6 +13,7 @@ def test_paper_defaults_leave_every_refinement_off():
     assert (r.window, r.near_range_mask, r.rotation_angular_cutoff, r.rotation_whitening) == ("none", 0.0, 1.0, 1.0)
     assert (r.rotation_refinement, r.correlation_lowpass, r.peak_refinement, r.turn_interpolation) == ("none", 0.0, "none", "linear")
     assert r.high_pass and r.angular_upsample == 4 and r.image_size == 640
+    assert r.rotation_correlation == "2d"  # the paper's 2-D phase correlation of the polar images
 
 
 def test_refined_config_keeps_the_base_geometry():
@@ -20,6 +21,7 @@ def test_refined_config_keeps_the_base_geometry():
     r = refined_radar_config(base)
     assert (r.image_size, r.skip, r.min_quality) == (512, 2, 0.05)
     assert r.rotation_refinement == "translation_peak" and r.window == "disc"
+    assert r.rotation_correlation == "radial_sum"
     assert base.rotation_refinement == "none"  # the base is not changed
 
 
@@ -27,6 +29,7 @@ def test_refined_config_keeps_the_base_geometry():
     "key, value",
     [
         ("window", "tukey"),
+        ("rotation_correlation", "3d"),
         ("rotation_refinement", "icp"),
         ("rotation_angular_cutoff", 0.0),
         ("rotation_whitening", 2.0),

@@ -24,6 +24,7 @@ from fdrio.datasets.base import RadarScan
 from fdrio.datasets.oxford import OxfordReader, frd_to_flu
 from fdrio.radar.odometry import PreparedScan, RadarFrontEnd, RadarOdometry, refined_radar_config
 from fdrio.radar.polar import azimuth_row_lookup, pixel_coordinates
+from fdrio.radar.rotation import BASE_ANGLE_STEP, CORRELATIONS, RotationEstimator, upsample_angles_linear
 
 RES = 0.2384  # m/px, the Boreas devkit's (and the paper's) cartesian resolution
 SIZE = 640
@@ -86,13 +87,21 @@ MOTIONS = [  # (dx m, dy m, dyaw deg): pure small turns, pure shifts, both
 ]
 
 
+#: the README's headline ("recovered to 0.012 px and 0.019 deg at worst"):
+#: measured worst cases over MOTIONS 0.0124 px (the 2 m shift) and 0.0188 deg
+#: (the 2.3 m + 0.4 deg move), lowest quality 0.82; the bounds sit a little
+#: above them so that the figure is pinned, not just "under a pixel"
+SHIFT_TOLERANCE_PX = 0.015
+YAW_TOLERANCE_DEG = 0.025
+
+
 @pytest.mark.parametrize("dx, dy, dyaw_deg", MOTIONS)
 def test_synthetic_motion_of_a_real_scan_is_recovered(refined, scans, dx, dy, dyaw_deg):
     r = register_synthetic(refined, scans[2], (dx, dy, np.radians(dyaw_deg)))
-    assert abs(r.dx - dx) / RES < 0.1
-    assert abs(r.dy - dy) / RES < 0.1
-    assert abs(np.degrees(r.dyaw) - dyaw_deg) < 0.05
-    assert r.quality > 0.5
+    assert abs(r.dx - dx) / RES < SHIFT_TOLERANCE_PX
+    assert abs(r.dy - dy) / RES < SHIFT_TOLERANCE_PX
+    assert abs(np.degrees(r.dyaw) - dyaw_deg) < YAW_TOLERANCE_DEG
+    assert r.quality > 0.75
 
 
 def test_full_size_angle_search_agrees_with_the_downsampled_one(scans):
@@ -105,6 +114,62 @@ def test_full_size_angle_search_agrees_with_the_downsampled_one(scans):
     assert abs(np.degrees(r.dyaw) - 0.4) < 0.05 and abs(r.dx - 2.3) / RES < 0.1
     assert full.prepare(scans[0]).search_image is None
     assert RadarFrontEnd(refined_radar_config(), RES).prepare(scans[0]).search_image.shape == (SIZE // 2, SIZE // 2)
+
+
+def test_paper_configuration_uses_the_papers_2d_rotation_correlation(paper):
+    """The paper phase-correlates the 2-D polar images; the refined preset
+    keeps its 1-D correlation over summed radii."""
+    assert RadarConfig().rotation_correlation == "2d" and paper._rotation.correlation == "2d"
+    assert RadarFrontEnd(refined_radar_config(), RES)._rotation.correlation == "radial_sum"
+
+
+@pytest.mark.parametrize("correlation", CORRELATIONS)
+@pytest.mark.parametrize("factor", [4, 3])
+def test_upsampled_spectrum_equals_interpolating_the_polar_image_first(correlation, factor):
+    """The signature computes the spectrum of the angle-upsampled polar image
+    from the FFT of the base samples; it must be the spectrum of the polar
+    image linearly interpolated along the angle as the paper does it (the
+    2-D FFT for "2d", the FFT along the angle for "radial_sum", which also
+    removes the mean over the angles)."""
+    estimator = RotationEstimator(128, angular_upsample=factor, correlation=correlation)
+    polar = np.random.default_rng(5).random((63, 720)).astype(np.float32)
+    upsampled = upsample_angles_linear(polar, factor)
+    assert upsampled.shape == (63, 720 * factor)
+    np.testing.assert_array_equal(upsampled[:, ::factor], polar)
+    if correlation == "2d":
+        expected = np.fft.rfft2(upsampled)
+    else:
+        expected = np.fft.rfft(upsampled, axis=-1)
+        expected[:, 0] = 0.0
+    spectrum = estimator.polar_spectrum(polar)
+    assert spectrum.shape == expected.shape
+    assert np.abs(spectrum - expected).max() < 1e-5 * np.abs(expected).max()
+
+
+def test_2d_correlation_finds_the_angle_shift_and_ignores_the_radius_shift():
+    """A polar image shifted along both axes (circularly): the 2-D peak gives
+    the angle, whatever the radius shift; the answer is in (-90, 90]."""
+    estimator = RotationEstimator(128, correlation="2d")
+    polar = np.random.default_rng(6).random((63, 720)).astype(np.float32)
+    reference = estimator.polar_spectrum(polar)
+    for radius_shift, angle_samples in ((0, 3), (5, -7), (-11, 40), (2, 719)):
+        moved = np.roll(polar, (radius_shift, angle_samples), axis=(0, 1))
+        angle, quality = estimator.estimate(reference, estimator.polar_spectrum(moved))
+        expected = np.degrees(angle_samples * BASE_ANGLE_STEP)
+        expected = expected - 180.0 if expected > 90.0 else expected
+        assert np.degrees(angle) == pytest.approx(expected, abs=1e-9)
+        assert quality == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("dyaw_deg", [1.0, -5.0, 12.0, -20.0])
+def test_paper_2d_rotation_step_recovers_turns_of_a_real_scan(paper, scans, dyaw_deg):
+    """The paper's rotation step (2-D correlation, integer argmax) on a real
+    scan turned in the polar domain: within one upsampled sample (0.0625 deg)."""
+    a = paper.prepare_image(render_moved(scans[2], 0.0, 0.0, 0.0), 0.0, 0.0)
+    b = paper.prepare_image(render_moved(scans[2], 0.0, 0.0, np.radians(dyaw_deg)), 0.25, 0.25)
+    angle, quality = paper.rotation(a, b)
+    assert abs(np.degrees(angle) - dyaw_deg) <= np.degrees(np.pi / paper._rotation.n_angles) + 1e-9
+    assert quality > 0.1
 
 
 def test_paper_configuration_shows_the_small_angle_trap(paper, scans):

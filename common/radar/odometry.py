@@ -92,6 +92,7 @@ def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
         near_range_mask=10.0,
         rotation_angular_cutoff=0.1,
         rotation_whitening=0.0,
+        rotation_correlation="radial_sum",
         rotation_refinement="translation_peak",
         rotation_search_step=0.5,
         rotation_search_downsample=2,
@@ -142,6 +143,7 @@ class RadarFrontEnd:
             angular_upsample=config.angular_upsample,
             angular_cutoff=config.rotation_angular_cutoff,
             whitening=config.rotation_whitening,
+            correlation=config.rotation_correlation,
             peak_refinement=config.peak_refinement,
             fft_threads=config.fft_threads,
         )

@@ -12,11 +12,24 @@ Steps, each a named switch in :class:`~fdrio.config.RadarConfig`:
   ``X = cos(pi u) cos(pi v)``) on the magnitude, ``high_pass``;
 * polar warp at ``BASE_ANGLE_STEP``, then the angle axis upsampled by
   ``angular_upsample`` with linear interpolation (paper: 4);
-* phase correlation along the angle axis. The scale axis of the paper's 2-D
-  correlation is dropped: consecutive scans share one scale, so the
-  cross-power is summed over the radii (the zero-scale row) before it is
-  normalised, which uses every radius as evidence for the same shift;
-  ``rotation_whitening`` sets how far it is normalised (1 = phase only).
+* phase correlation, ``correlation``:
+
+  - ``"2d"`` (the paper): the 2-D phase correlation of the two polar images
+    (radius x upsampled angle): 2-D FFT, normalised cross-power, inverse,
+    argmax over the whole surface; the shift along the angle axis is the
+    rotation, the one along the radius (scale) is ignored.
+  - ``"radial_sum"`` (the refined preset): the scale axis is dropped.
+    Consecutive scans share one scale, so the cross-power is summed over the
+    radii (the zero-scale row) before it is normalised, which uses every
+    radius as evidence for the same shift: a 1-D correlation, a 2880-sample
+    inverse FFT per pair instead of a 319 x 2880 one.
+
+  ``rotation_whitening`` sets how far the cross-power is normalised (1 =
+  phase only, the paper).
+
+Both compute the upsampled polar image's spectrum from the FFT of the base
+samples (:func:`linear_upsampling_spectrum`): the same numbers as
+interpolating first, tested against that.
 
 Why the plain method locks to zero for small angles (the measured trap): the
 linearly upsampled angle axis holds, above ``1 / angular_upsample`` of its
@@ -80,6 +93,30 @@ def linear_upsampling_spectrum(n_base: int, factor: int, n_freq: int) -> tuple[N
     return index.astype(np.intp), upper[None, :], kernel.astype(np.float32)[None, :]
 
 
+def upsample_angles_linear(polar: NDArray[np.floating], factor: int) -> NDArray[np.float32]:
+    """The polar image with its (circular, last) angle axis upsampled by
+    ``factor`` by linear interpolation, as the paper describes the step:
+    sample ``factor * i + j`` is ``(1 - j / factor) p[i] + (j / factor) p[i + 1]``.
+    The estimator never builds it (see :func:`linear_upsampling_spectrum`);
+    it is the reference the shortcut is tested against."""
+    polar = np.asarray(polar, dtype=np.float32)
+    following = np.roll(polar, -1, axis=-1)
+    steps = [(1.0 - j / factor) * polar + (j / factor) * following for j in range(factor)]
+    return np.stack(steps, axis=-1).reshape(*polar.shape[:-1], polar.shape[-1] * factor).astype(np.float32)
+
+
+#: the ways of phase-correlating the polar images (see the module docstring)
+CORRELATIONS = ("2d", "radial_sum")
+
+
+def _normalised(cross: NDArray[np.complexfloating], whitening: float) -> NDArray[np.complexfloating]:
+    """The cross-power divided by its magnitude to the power ``whitening``
+    (1: phase only), in place."""
+    magnitude = np.abs(cross) + 1e-30
+    cross /= magnitude if whitening == 1.0 else magnitude**whitening
+    return cross
+
+
 class RotationEstimator:
     """Per-image signature (polar magnitude, FFT along the angle axis) and the
     angle between two signatures. One per image size and configuration."""
@@ -94,10 +131,14 @@ class RotationEstimator:
         whitening: float = 1.0,
         peak_refinement: str = "none",
         fft_threads: int = 1,
+        correlation: str = "radial_sum",
     ) -> None:
+        if correlation not in CORRELATIONS:
+            raise ValueError(f"unknown rotation correlation {correlation!r} (known: {', '.join(CORRELATIONS)})")
         self.size = size
         self.peak_refinement = peak_refinement
         self.whitening = whitening
+        self.correlation = correlation
         self._highpass = reddy_chatterji_highpass((size, size)) if high_pass else None
         n_base = int(round(np.pi / BASE_ANGLE_STEP))
         radii = np.arange(1, size // 2, dtype=np.float64)
@@ -108,43 +149,75 @@ class RotationEstimator:
         self._map_row = (size // 2 + r * np.sin(a)).astype(np.float32)
         n_up = n_base * angular_upsample
         self.n_angles = n_up
-        self._fft = RealFFT((radii.size, n_base), axes=(-1,), threads=fft_threads)
-        self._line_fft = RealFFT((n_up,), axes=(-1,), threads=fft_threads)
         n_freq = n_up // 2 + 1
         self._keep = max(2, int(round(angular_cutoff * n_freq)))
         self._base_index, self._conjugate, self._kernel = linear_upsampling_spectrum(n_base, angular_upsample, self._keep)
+        if correlation == "2d":
+            # the 2-D spectrum of the base samples; a column of the upsampled
+            # spectrum taken from the conjugate half is, for a real image, the
+            # conjugate of the base column at the negated radial frequency
+            self._fft = RealFFT((radii.size, n_base), axes=(-2, -1), threads=fft_threads)
+            mirrored = (-np.arange(radii.size)) % radii.size
+            self._rows = np.where(self._conjugate, mirrored[:, None], np.arange(radii.size)[:, None])
+            self._surface_fft = RealFFT((radii.size, n_up), axes=(-2, -1), threads=fft_threads)
+        else:
+            self._fft = RealFFT((radii.size, n_base), axes=(-1,), threads=fft_threads)
+            self._line_fft = RealFFT((n_up,), axes=(-1,), threads=fft_threads)
 
-    def signature(self, image_spectrum: NDArray[np.complexfloating]) -> NDArray[np.complex64]:
-        """FFT along the angle axis of the polar-warped (high-passed) magnitude of
-        an image, given the image's rfft2 half spectrum (computed once per scan)."""
+    def polar(self, image_spectrum: NDArray[np.complexfloating]) -> NDArray[np.float32]:
+        """The polar-warped (high-passed) FFT magnitude of an image (radius x
+        base angle), given the image's rfft2 half spectrum."""
         magnitude = np.abs(image_spectrum).astype(np.float32)
         if self._highpass is not None:
             magnitude *= self._highpass
         shifted = np.fft.fftshift(magnitude, axes=0)
-        polar = cv2.remap(shifted, self._map_col, self._map_row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        base = self._fft.forward(polar)[:, self._base_index]
-        np.conjugate(base, out=base, where=self._conjugate)
-        base *= self._kernel
-        base[:, 0] = 0.0  # the mean over the angles removed
-        return base
+        return cv2.remap(shifted, self._map_col, self._map_row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def signature(self, image_spectrum: NDArray[np.complexfloating]) -> NDArray[np.complex64]:
+        """The spectrum of the angle-upsampled polar image (computed once per
+        scan): with ``"2d"`` its 2-D FFT, with ``"radial_sum"`` the FFT along
+        the angle axis of every radius, the mean over the angles removed."""
+        return self.polar_spectrum(self.polar(image_spectrum))
+
+    def polar_spectrum(self, polar: NDArray[np.float32]) -> NDArray[np.complex64]:
+        """:meth:`signature` of a ready polar image (radius x base angle)."""
+        if self.correlation == "2d":
+            spectrum = self._fft.forward(polar)[self._rows, self._base_index[None, :]]
+        else:
+            spectrum = self._fft.forward(polar)[:, self._base_index]
+        np.conjugate(spectrum, out=spectrum, where=self._conjugate)
+        spectrum *= self._kernel
+        if self.correlation == "radial_sum":
+            spectrum[:, 0] = 0.0  # the mean over the angles removed
+        return spectrum
 
     def estimate(self, earlier: NDArray[np.complexfloating], later: NDArray[np.complexfloating]) -> tuple[float, float]:
         """(rotation in radians, counter-clockwise positive = the sensor turned
         left, in (-pi/2, pi/2]; peak height 0..1) from two signatures."""
-        summed = (later * np.conj(earlier)).sum(axis=0)
-        summed /= (np.abs(summed) + 1e-30) ** self.whitening
-        spectrum = np.zeros(self.n_angles // 2 + 1, np.complex64)
-        spectrum[: self._keep] = summed
-        line = self._line_fft.inverse(spectrum)
-        peak = find_peak(line, self.peak_refinement)
-        angle = peak.shift[0] * np.pi / self.n_angles
+        if self.correlation == "2d":
+            cross = _normalised(later * np.conj(earlier), self.whitening)
+            buffer = self._surface_fft.inverse_buffer
+            buffer[...] = 0.0
+            buffer[:, : self._keep] = cross
+            peak = find_peak(self._surface_fft.inverse_view(), self.peak_refinement)
+            angle_shift, column_magnitude = peak.shift[1], np.abs(cross).sum(axis=0)
+            samples = cross.shape[0] * self.n_angles
+        else:
+            summed = _normalised((later * np.conj(earlier)).sum(axis=0), self.whitening)
+            spectrum = np.zeros(self.n_angles // 2 + 1, np.complex64)
+            spectrum[: self._keep] = summed
+            peak = find_peak(self._line_fft.inverse(spectrum), self.peak_refinement)
+            angle_shift, column_magnitude, samples = peak.shift[0], np.abs(summed), self.n_angles
+        angle = angle_shift * np.pi / self.n_angles
         if angle <= -np.pi / 2.0:
             angle += np.pi
-        return float(angle), self._height(summed, peak.height)
+        return float(angle), _height(column_magnitude, peak.height, samples)
 
-    def _height(self, summed: NDArray[np.complexfloating], raw_height: float) -> float:
-        """Peak height relative to that of a perfect match of the same spectrum
-        (every component in phase): 1 = identical, about 0 = unrelated."""
-        magnitude = np.abs(summed)
-        perfect = (magnitude[0] + 2.0 * magnitude[1:].sum()) / self.n_angles
-        return float(raw_height / perfect) if perfect > 0 else 0.0
+
+def _height(column_magnitude: NDArray[np.floating], raw_height: float, samples: int) -> float:
+    """Peak height relative to that of a perfect match of the same spectrum
+    (every component in phase): 1 = identical, about 0 = unrelated.
+    ``column_magnitude`` is the cross-power magnitude per angular frequency
+    (summed over the radial ones), ``samples`` the correlation surface's size."""
+    perfect = (column_magnitude[0] + 2.0 * column_magnitude[1:].sum()) / samples
+    return float(raw_height / perfect) if perfect > 0 else 0.0
