@@ -9,6 +9,7 @@ import pytest
 
 from fdrio.cli import main
 from fdrio.datasets.base import PoseSeries
+from fdrio.datasets.boreas import BoreasReader
 from fdrio.evaluation import formats
 
 
@@ -71,9 +72,6 @@ def test_mcap_run_log_is_read_through_mcaplog(tmp_path, capsys):
 
 
 def test_sequence_folder_ground_truth(tmp_path, boreas_gt, capsys):
-    pytest.importorskip("fdrio.datasets.registry", reason="the dataset registry is another helper's, not there yet")
-    from fdrio.datasets.boreas import BoreasReader
-
     gt = BoreasReader(boreas_gt).ground_truth()
     est = formats.write_boreas(tmp_path / "est.txt", gt)
     assert main(["evaluate", "--gt", str(boreas_gt), "--est", str(est), "--step", "4"]) == 0

@@ -5,12 +5,8 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
-pytest.importorskip("fdrio.radar.odometry", reason="the radar odometry module is not in this build yet")
-
-from fdrio.messages import Imu, OdomRadar  # noqa: E402
-from fdrio.pipeline.ordering import EventOrder, measurement_from  # noqa: E402
+from fdrio.messages import Imu, OdomRadar
+from fdrio.pipeline.ordering import EventOrder, measurement_from
 
 
 def _merged(n_scans: int, imu_per_scan: int) -> list[Imu | OdomRadar]:

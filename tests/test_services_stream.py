@@ -26,8 +26,7 @@ from fdrio.cli.service import SERVICES
 from fdrio.mcaplog import read_poses
 from fdrio.services import fusion, radar_odometry
 from fdrio.services.launcher import launch
-
-mcap_reader = pytest.importorskip("mcap.reader")
+from mcap import reader as mcap_reader  # a dependency, not optional: a failed import must fail the tests
 
 T0 = 1628170440.0  # old Boreas firmware: 0.0596 m bins
 N_SCANS, N_AZ, N_BINS = 10, 400, 3360
@@ -177,7 +176,28 @@ def test_live_mode_with_an_overloaded_odometry_drops_counts_and_finishes(
     assert len(odom) + dropped == N_SCANS
     seqs = [o.seq for o in odom]
     assert seqs == sorted(set(seqs))  # newest scan wins, never out of order
-    assert len(_raw_messages(result.mcap, keys.pose)) > 0
+    # the status the radar branch published last counts the same drops
+    status = _raw_messages(result.mcap, keys.status("radar_odometry"))
+    assert status[-1].counts["dropped"] == dropped and status[-1].counts["out"] == len(odom)
+    # the fusion accounts for every input: a pose each, or counted late
+    poses = _raw_messages(result.mcap, keys.pose)
+    assert eos["fusion"]["pose"] == len(poses) > 0
+    assert len(poses) + eos["fusion"]["late"] == len(odom) + eos["replay"]["imu"]
+    # the poses: finite, in time order, the heading on the arc. The gyro is
+    # fused at every sample whatever the radar does, so the yaw follows the
+    # truth (measured within 0.12 deg). The position cannot: the overloaded
+    # radar's outputs mostly arrive after live_hold_s and are counted late, so
+    # the speed is barely observed; it must not run away (measured: it lags
+    # by the distance driven, never more)
+    t = np.array([p.t for p in poses])
+    estimate = np.array([[p.x, p.y, p.yaw] for p in poses])
+    assert np.isfinite(estimate).all() and np.all(np.diff(t) >= 0)
+    truth = np.array([_pose(ti) for ti in t])
+    yaw_error = np.abs(np.angle(np.exp(1j * (estimate[:, 2] - truth[:, 2]))))
+    assert np.degrees(yaw_error).max() < 0.5
+    position_error = np.hypot(*(estimate[:, :2] - truth[:, :2]).T)
+    assert position_error[0] < 0.1  # the initial pose is the ground truth's
+    assert np.all(position_error <= SPEED * (t - t[0]) + 2.0)
     # paced at 4 x real time: never faster than the sequence span allows
     imu = _raw_messages(result.mcap, keys.imu)
     assert eos["replay"]["elapsed_ms"] >= 1000 * (imu[-1].t - imu[0].t) / 4.0

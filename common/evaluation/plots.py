@@ -2,7 +2,9 @@
 
 Drawn on ``matplotlib.figure.Figure`` objects saved directly (Agg for PNG), so
 importing this module never touches pyplot's global backend or opens a window,
-whatever process (a service, a test, a notebook) calls it.
+whatever process (a service, a test, a notebook) calls it. Each figure has a
+``*_figure`` function that builds it and a ``plot_*`` one that saves it: the
+figure's axes hold the plotted data, so tests check what is drawn.
 """
 
 from __future__ import annotations
@@ -29,6 +31,11 @@ def _save(fig: Figure, path: str | Path) -> Path:
 
 
 def plot_trajectory(est: PoseSeries, path: str | Path, gt: PoseSeries | None = None, title: str = "") -> Path:
+    """Save :func:`trajectory_figure` as ``path``."""
+    return _save(trajectory_figure(est, gt, title), path)
+
+
+def trajectory_figure(est: PoseSeries, gt: PoseSeries | None = None, title: str = "") -> Figure:
     """Estimated (and ground-truth) path, x/y in metres, equal axes, start marked.
 
     Pass the estimate already anchored on the ground truth
@@ -48,10 +55,15 @@ def plot_trajectory(est: PoseSeries, path: str | Path, gt: PoseSeries | None = N
     ax.grid(True, linewidth=0.3)
     ax.legend(loc="best")
     ax.set_title(title or "trajectory")
-    return _save(fig, path)
+    return fig
 
 
 def plot_segment_errors(metrics: Metrics, path: str | Path) -> Path:
+    """Save :func:`segment_errors_figure` as ``path``."""
+    return _save(segment_errors_figure(metrics), path)
+
+
+def segment_errors_figure(metrics: Metrics) -> Figure:
     """Translation (%) and rotation (deg/100m) error against segment length,
     blue squares joined by a line, as the KITTI devkit draws them."""
     fig = Figure(figsize=(10, 3.5))
@@ -70,7 +82,7 @@ def plot_segment_errors(metrics: Metrics, path: str | Path) -> Path:
         ax.set_title(f"mean {mean:.3f} {unit}")
     if metrics.name:
         fig.suptitle(metrics.name)
-    return _save(fig, path)
+    return fig
 
 
 def overlay(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
@@ -96,6 +108,11 @@ def _normalised(img: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def plot_registration(img_a: ArrayLike, img_b: ArrayLike, img_b_aligned: ArrayLike, path: str | Path,
                       title: str = "") -> Path:
+    """Save :func:`registration_figure` as ``path``."""
+    return _save(registration_figure(img_a, img_b, img_b_aligned, title), path)
+
+
+def registration_figure(img_a: ArrayLike, img_b: ArrayLike, img_b_aligned: ArrayLike, title: str = "") -> Figure:
     """Two cartesian scans overlaid before and after applying the estimated
     motion to the second (the paper's Fig. 5): scan A red, scan B green."""
     before, after = overlay(img_a, img_b), overlay(img_a, img_b_aligned)
@@ -108,4 +125,4 @@ def plot_registration(img_a: ArrayLike, img_b: ArrayLike, img_b_aligned: ArrayLi
         ax.set_yticks([])
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return fig
