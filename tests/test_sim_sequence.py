@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fdrio.cli import main
+from fdrio.datasets.base import SIMULATED_MARKER, is_simulated
+from fdrio.datasets.registry import open_sequence
 from fdrio.sim.config import SimConfig
 from fdrio.sim.sequence import Simulation, simulate_sequence
 
@@ -52,10 +56,9 @@ def test_same_seed_same_bytes_whatever_the_process_count(tmp_path: Path) -> None
 
 @pytest.mark.parametrize("fmt", ["boreas", "mulran"])
 def test_written_sequence_reads_back_with_its_route(tmp_path: Path, fmt: str) -> None:
-    registry = pytest.importorskip("fdrio.datasets.registry", reason="dataset readers not available")
     root = simulate_sequence(SHORT, tmp_path, fmt, progress=False)
     sim = Simulation(SHORT, fmt)
-    reader = registry.open_sequence(root, strict=True)
+    reader = open_sequence(root, strict=True)
     assert reader.format_name == fmt
     scans = list(reader.scans())
     assert len(scans) == sim.n_scans
@@ -77,8 +80,40 @@ def test_written_sequence_reads_back_with_its_route(tmp_path: Path, fmt: str) ->
 def test_cli_writes_a_named_boreas_sequence(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--format", "boreas", "--out", str(tmp_path), "--seconds", "1", "--seed", "4", "--workers", "1"]) == 0
     root = Path(capsys.readouterr().out.strip().splitlines()[-1])
-    assert root.parent == tmp_path and root.name == "boreas-2021-08-05-13-34"
+    assert root.parent == tmp_path and root.name == "sim-boreas-seed4"  # never a real sequence's name
     assert len(list((root / "radar").glob("*.png"))) == 4  # 1 s of 0.25 s sweeps
+    # --out naming the sequence itself writes there, not into a sub-folder
+    again = simulate_sequence(dataclasses.replace(SHORT, seconds=0.5, seed=4), root, "boreas", progress=False)
+    assert again == root
+
+
+@pytest.mark.parametrize("fmt", ["boreas", "mulran"])
+def test_a_simulated_sequence_is_marked_in_its_name_and_its_folder(tmp_path: Path, fmt: str) -> None:
+    """The marker file records the seed and the configuration (not the worker
+    count, so the bytes stay the same), and the reader reports it."""
+    config = dataclasses.replace(SHORT, seconds=0.5, seed=5)
+    root = simulate_sequence(config, tmp_path, fmt, progress=False)
+    assert root.name == f"sim-{fmt}-seed5"
+    record = json.loads((root / SIMULATED_MARKER).read_text())
+    assert record["seed"] == 5 and record["format"] == fmt and record["sequence"] == root.name
+    assert record["config"]["seconds"] == 0.5 and "workers" not in record["config"]
+    assert record["config"]["imu"]["gyro_bias"] == config.imu.gyro_bias
+    reader = open_sequence(root, strict=True)
+    assert reader.simulated and is_simulated(root) and is_simulated(reader.scan_paths()[0])
+    assert len(list(reader.scans())) == Simulation(config, fmt).n_scans
+
+
+def test_a_real_sequence_with_an_extra_file_reads_as_before_and_is_not_simulated(tmp_path: Path, oxford_tiny: Path) -> None:
+    """The marker is one more file in the root: no reader's layout rules mind
+    it (Boreas and MulRan read it back above), and its absence means real."""
+    real = open_sequence(oxford_tiny, strict=True)
+    assert not real.simulated and not is_simulated(oxford_tiny)
+    copy = tmp_path / oxford_tiny.name
+    shutil.copytree(oxford_tiny, copy)
+    (copy / SIMULATED_MARKER).write_text("{}\n")
+    marked = open_sequence(copy, strict=True)
+    assert marked.format_name == "oxford" and marked.simulated
+    assert [s.timestamp for s in marked.scans()] == [s.timestamp for s in real.scans()]
 
 
 def test_cli_rejects_a_non_positive_duration(tmp_path: Path) -> None:
@@ -92,10 +127,10 @@ def test_compare_scans_writes_the_figure(tmp_path: Path, oxford_tiny: Path) -> N
     assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 50_000
 
 
-def test_a_drive_along_a_real_trajectory_keeps_its_name_and_firmware(boreas_gt: Path) -> None:
+def test_a_drive_along_a_real_trajectory_names_it_and_keeps_its_firmware(boreas_gt: Path) -> None:
     config = dataclasses.replace(SHORT, route=str(boreas_gt / "applanix" / "radar_poses.csv"), seconds=1.0)
     sim = Simulation(config, "boreas")
-    assert sim.name == "boreas-2021-08-05-13-34"
+    assert sim.name == "sim-boreas-2021-08-05-13-34-seed0"
     assert sim.spec.geometry.n_bins == 3360  # before the 2021-09-21 firmware switch
     assert sim.n_scans == 4
     assert sim.scan(0).power.shape == (400, 3360)

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ..datasets.base import labelled
 from ._common import add_config_arguments, add_sequence_arguments, config_from_args, open_from_args
 from .run import default_step
 
@@ -34,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     reader = open_from_args(args)
     step = args.step or default_step(reader.format_name)
     rows, gyro_bias = run_ablation(reader, config, step=step, gyro_bias=args.gyro_bias, workers=args.workers)
-    table = ablation_markdown(rows, reader.name)
+    table = ablation_markdown(rows, labelled(reader.name, reader.simulated))
     print(table)
     print(f"\ngyro bias of the bias rows: {gyro_bias:.6f} rad/s; KITTI step {step}; preset {args.preset}")
     out = args.out or Path("runs") / f"{reader.name}-ablation"
@@ -42,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "ablation.md").write_text(table + "\n")
     (out / "ablation.json").write_text(json.dumps({
         "sequence": reader.name,
+        "simulated": reader.simulated,
         "gyro_bias": gyro_bias,
         "step": step,
         "preset": args.preset,

@@ -18,11 +18,12 @@ from typing import TYPE_CHECKING
 
 from ._common import add_config_arguments, config_from_args
 
-#: bump when the simulator's output for the demo changes, so caches refresh
 if TYPE_CHECKING:
     from ..sim.config import SimConfig
 
-DEMO_VERSION = 2
+#: bump when the simulator's output for the demo changes, so caches refresh
+#: (3: the sequence is named sim-boreas-seed7 and carries the simulated marker)
+DEMO_VERSION = 3
 DEMO_SEED = 7
 DEMO_FORMAT = "boreas"
 DEMO_PRESET = "refined"
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     doc, metrics = execute(reader, config, args.out, workers=args.workers)
     print(f"\nFD-RIO demo ({args.preset} preset) on the simulated sequence {reader.name}")
     if metrics is not None:
-        print(format_table([metrics]))
+        print(format_table([metrics], simulated=[reader.simulated]))
     print(summary_line(doc))
     print(f"outputs in {args.out}/ (poses_tum.txt, metrics.json, trajectory.png, errors.png, registration.png)")
     return 0

@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..datasets.base import DatasetError, PoseSeries
+from ..datasets.base import DatasetError, PoseSeries, is_simulated, labelled
 from ..evaluation.formats import RUN_DIR_TRAJECTORY, read_trajectory
 from ..evaluation.kitti import KITTI_STEP, EvaluationError, Metrics, anchor_to_ground_truth, evaluate_trajectory, mean_metrics
 
@@ -54,12 +54,15 @@ def sequence_name(path: Path) -> str:
     return path.name if path.is_dir() else path.stem
 
 
-def format_table(rows: list[Metrics]) -> str:
-    header = f"{'sequence':<32} {'segments':>8} {'path [m]':>10} {'t [%]':>8} {'r [deg/100m]':>13}"
+def format_table(rows: list[Metrics], simulated: list[bool] | None = None) -> str:
+    """The drift table; ``simulated`` (one flag per row) marks the rows of
+    simulated sequences "(simulated)" next to their name."""
+    flags = simulated if simulated is not None else [False] * len(rows)
+    header = f"{'sequence':<40} {'segments':>8} {'path [m]':>10} {'t [%]':>8} {'r [deg/100m]':>13}"
     lines = [header, "-" * len(header)]
-    for m in rows:
+    for m, flag in zip(rows, flags, strict=True):
         lines.append(
-            f"{m.name:<32} {m.n_segments:>8d} {m.path_length_m:>10.1f} "
+            f"{labelled(m.name, flag):<40} {m.n_segments:>8d} {m.path_length_m:>10.1f} "
             f"{m.translation_error_percent:>8.3f} {m.rotation_error_deg_per_100m:>13.4f}"
         )
     return "\n".join(lines)
@@ -73,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"fdrio evaluate: error: --step must be >= 1, got {args.step}", file=sys.stderr)
         return 2
     per_sequence: list[Metrics] = []
+    simulated: list[bool] = []
     try:
         for gt_path, est_path in zip(args.gt, args.est):
             gt = load_ground_truth(gt_path)
@@ -80,20 +84,23 @@ def run(args: argparse.Namespace) -> int:
             name = sequence_name(gt_path)
             metrics = evaluate_trajectory(gt, est, step=args.step, name=name)
             per_sequence.append(metrics)
+            simulated.append(is_simulated(gt_path))
             if args.plots:
                 _plot(args.plots, name, gt, est, metrics)
     except EvaluationError as err:
         print(f"fdrio evaluate: error: {err}", file=sys.stderr)
         return 1
     rows = per_sequence + ([mean_metrics(per_sequence)] if len(per_sequence) > 1 else [])
-    print(format_table(rows))
+    # a mean over simulated sequences is a simulated figure too
+    print(format_table(rows, simulated + ([any(simulated)] if len(per_sequence) > 1 else [])))
     if args.json:
         summary = rows[-1]
         document = {
             "translation_error_percent": summary.translation_error_percent,
             "rotation_error_deg_per_100m": summary.rotation_error_deg_per_100m,
             "step": args.step,
-            "sequences": [m.to_dict() for m in per_sequence],
+            "simulated": any(simulated),
+            "sequences": [{**m.to_dict(), "simulated": flag} for m, flag in zip(per_sequence, simulated)],
             "mean": summary.to_dict(),
         }
         args.json.parent.mkdir(parents=True, exist_ok=True)

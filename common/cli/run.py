@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..config import FdrioConfig
-from ..datasets.base import SequenceReader
+from ..datasets.base import SequenceReader, labelled
 from ..evaluation.kitti import BOREAS_STEP, KITTI_STEP, Metrics
 from ._common import add_config_arguments, add_sequence_arguments, config_from_args, open_from_args
 
@@ -66,6 +66,7 @@ def execute(reader: SequenceReader, config: FdrioConfig, out: Path, *, step: int
         resolution=cart_resolution(config, reader.format_name),
         config=config.to_dict(),
         plots=plots,
+        simulated=reader.simulated,
     )
 
 
@@ -86,7 +87,7 @@ def run_command(args: argparse.Namespace) -> int:
     reader = open_from_args(args)
     out = args.out or Path("runs") / reader.name
     doc, _ = execute(reader, config, out, step=args.step, workers=args.workers, plots=not args.no_plots)
-    print(f"{reader.name} ({reader.format_name}): {summary_line(doc)}")
+    print(f"{labelled(reader.name, reader.simulated)} ({reader.format_name}): {summary_line(doc)}")
     if doc["skipped_inputs"]:
         print(reader.report.summary(), file=sys.stderr)
     print(f"wrote {out}/")

@@ -30,6 +30,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+#: the file fdrio's simulator leaves in the root of every sequence it writes
+#: (its configuration and seed). Why: a simulated drive has the real layout,
+#: so without it a simulated result could be taken for a real-data one
+SIMULATED_MARKER = "fdrio_simulated.json"
+
+
+def is_simulated(path: str | Path) -> bool:
+    """True when ``path`` is, or lies inside, a sequence fdrio's simulator
+    wrote (a sequence folder, or a file in one such as its ground truth)."""
+    path = Path(path).resolve()
+    return any((folder / SIMULATED_MARKER).is_file() for folder in (path, *path.parents))
+
+
+def labelled(name: str, simulated: bool) -> str:
+    """A sequence name as printed in tables: ``"<name> (simulated)"`` for a simulated one."""
+    return f"{name} (simulated)" if simulated else name
+
+
 class DatasetError(ValueError):
     """A dataset file is missing, malformed or inconsistent.
 
@@ -136,6 +154,12 @@ class SequenceReader(abc.ABC):
     def name(self) -> str:
         """The sequence name (the folder name, as the datasets use it)."""
         return self.root.name
+
+    @property
+    def simulated(self) -> bool:
+        """True for a sequence written by fdrio's simulator (its
+        :data:`SIMULATED_MARKER` file lies in the sequence folder)."""
+        return (self.root / SIMULATED_MARKER).is_file()
 
     @abc.abstractmethod
     def scan_paths(self) -> list[Path]:

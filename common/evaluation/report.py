@@ -81,9 +81,12 @@ def write_run_outputs(
     resolution: float,
     config: dict[str, Any],
     plots: bool = True,
+    simulated: bool = False,
 ) -> tuple[dict[str, Any], Metrics | None]:
     """Write the run's trajectory files, metrics and plots; returns the
-    metrics document and the drift metrics (None without ground truth)."""
+    metrics document and the drift metrics (None without ground truth).
+    ``simulated`` (the sequence came from fdrio's simulator) is recorded in
+    ``metrics.json`` so that its figures are never taken for real-data ones."""
     out_dir.mkdir(parents=True, exist_ok=True)
     write_tum(out_dir / "poses_tum.txt", result.trajectory)
     write_kitti(out_dir / "poses_kitti.txt", result.scan_poses)
@@ -93,6 +96,7 @@ def write_run_outputs(
         at_gt, _ = match_to_ground_truth(gt, result.trajectory)
         write_boreas(out_dir / f"{result.sequence}.txt", _with_stamps(at_gt, gt.stamps))
     doc, metrics = run_metrics(result, step)
+    doc["simulated"] = simulated
     doc["config"] = config
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     if plots:

@@ -7,21 +7,29 @@ parallel processes and hands them, in order, to the dataset's writer
 (``fdrio.datasets.registry.writer_for``), which owns the file layout. Every
 random draw comes from a stream keyed by (seed, purpose, scan index), so the
 bytes do not depend on the number of processes or their scheduling.
+
+A simulated sequence is marked as such twice, so that its results are never
+taken for real-data ones: its folder name starts with ``sim-`` (the readers
+and the Boreas devkit do not care about the name), and its root holds
+:data:`~fdrio.datasets.base.SIMULATED_MARKER`, a JSON record of the
+simulator's configuration and seed that ``SequenceReader.simulated`` reads.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import multiprocessing
 import os
 import re
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
-from ..datasets.base import ImuSeries, PoseSeries, RadarScan
+from .. import __version__
+from ..datasets.base import SIMULATED_MARKER, ImuSeries, PoseSeries, RadarScan
 from ..datasets.constants import (
     BOREAS_IMU_HZ,
     BOREAS_NEW,
@@ -51,7 +59,7 @@ class FormatSpec:
     imu_hz: float
     #: ground-truth stamps: units per second of the dataset's integer stamps
     stamp_scale: float
-    #: a folder name that already names a sequence of this dataset
+    #: a folder name that names a real sequence of this dataset
     name_pattern: str
 
 
@@ -66,11 +74,12 @@ def format_spec(format_name: str, start_time: float) -> FormatSpec:
     raise ValueError(f"unknown format {format_name!r} (known: {', '.join(FORMATS)})")
 
 
-def sequence_name(spec: FormatSpec, start_time: float, seed: int) -> str:
-    """The folder name the dataset would give this sequence."""
-    if spec.name == "boreas":
-        return time.strftime("boreas-%Y-%m-%d-%H-%M", time.gmtime(start_time))
-    return f"Sim{seed % 100:02d}"
+def sequence_name(spec: FormatSpec, seed: int, real_name: str | None = None) -> str:
+    """The folder name of a simulated sequence: ``sim-<format>-seed<seed>``,
+    or ``sim-<real sequence>-seed<seed>`` for a drive along a real one's
+    trajectory. Never a real sequence's own name, so a simulated result is
+    never mistaken for that sequence's."""
+    return f"sim-{real_name or spec.name}-seed{seed}"
 
 
 def _rng(seed: int, stream: int, index: int = 0) -> np.random.Generator:
@@ -90,13 +99,14 @@ class Simulation:
         self.world = build_world(route.path(1.0), config.world, _rng(config.seed, _STREAM_WORLD), route.t0, route.duration)
         self.route: Route = route.clipped(config.seconds)
         self.spec = format_spec(format_name, self.route.t0)
-        self.name = sequence_name(self.spec, self.route.t0, config.seed)
+        real_name = None
         if config.route != "procedural":
-            # a drive along a real sequence keeps that sequence's name (Boreas names are local time)
+            # a drive along a real sequence names that sequence (after "sim-")
             source = Path(config.route)
             source = source.parent.parent if source.suffix == ".csv" else source
             if re.fullmatch(self.spec.name_pattern, source.name):
-                self.name = source.name
+                real_name = source.name
+        self.name = sequence_name(self.spec, config.seed, real_name)
         g = self.spec.geometry
         self._az_offsets = np.arange(g.n_azimuths) * (g.sweep_period / g.n_azimuths)
         encoder = np.round(np.arange(g.n_azimuths) * NAVTECH_ENCODER_SIZE / g.n_azimuths)
@@ -123,6 +133,20 @@ class Simulation:
 
     def imu(self) -> ImuSeries:
         return simulate_imu(self.route, self.spec.imu_hz, self.config.imu, _rng(self.config.seed, _STREAM_IMU))
+
+    def record(self) -> dict:
+        """What :data:`SIMULATED_MARKER` holds: the simulator, the format, the
+        sequence name, the seed and the whole configuration (less the worker
+        count, which changes no byte of the output)."""
+        config = dataclasses.asdict(self.config)
+        del config["workers"]
+        return {
+            "simulator": f"fdrio {__version__}",
+            "format": self.spec.name,
+            "sequence": self.name,
+            "seed": self.config.seed,
+            "config": config,
+        }
 
     def ground_truth(self) -> PoseSeries:
         """The route at the scan stamps, with the dataset's integer stamps."""
@@ -155,9 +179,10 @@ def _scans(sim: Simulation, workers: int) -> Iterator[RadarScan]:
 
 
 def resolve_out_dir(out_dir: Path, sim: Simulation) -> Path:
-    """``out_dir`` itself when its name already names a sequence of the format
-    (e.g. ``boreas-2021-08-05-13-34``), else the simulation's name inside it."""
-    if re.fullmatch(sim.spec.name_pattern, out_dir.name):
+    """``out_dir`` itself when its name already names a sequence (the
+    simulation's own name, or one of the format's, e.g.
+    ``boreas-2021-08-05-13-34``), else the simulation's name inside it."""
+    if out_dir.name == sim.name or re.fullmatch(sim.spec.name_pattern, out_dir.name):
         return out_dir
     return out_dir / sim.name
 
@@ -171,6 +196,9 @@ def simulate_sequence(config: SimConfig, out_dir: str | Path, format_name: str, 
     sim = Simulation(config, format_name)
     root = resolve_out_dir(Path(out_dir), sim)
     writer = writer_for(format_name, root)
+    # the marker first: even a simulation cut short is marked simulated
+    root.mkdir(parents=True, exist_ok=True)
+    (root / SIMULATED_MARKER).write_text(json.dumps(sim.record(), indent=2) + "\n")
     workers = config.workers or os.cpu_count() or 1
     scans = _scans(sim, workers)
     if progress:
