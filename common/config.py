@@ -64,7 +64,8 @@ class RadarConfig:
     #: how the rotation step phase-correlates the polar images: "2d" (the
     #: paper: 2-D phase correlation over radius x angle, the radius shift
     #: ignored) or "radial_sum" (the cross-power summed over the radii
-    #: first: a 1-D correlation along the angle, about a tenth of the cost)
+    #: first: a 1-D correlation along the angle, an inverse FFT of 2880
+    #: points per pair instead of 319 x 2880: 3 ms instead of 40 here)
     rotation_correlation: str = "2d"
     #: refine the Fourier-Mellin angle: "none" (paper) or "translation_peak"
     #: (search the angle that maximises the translation correlation peak
