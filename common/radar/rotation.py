@@ -27,6 +27,13 @@ Steps, each a named switch in :class:`~fdrio.config.RadarConfig`:
   ``rotation_whitening`` sets how far the cross-power is normalised (1 =
   phase only, the paper).
 
+  Measured on the real Oxford pairs (``benchmarks/bench_radar.py``), the
+  2-D correlation is the less robust: phase only, each of the 319 x 1441
+  cross-power samples gets the same weight, the surface is nearly flat
+  (peaks about 0.01) and two of the five pairs peak at a wrong radius and
+  angle (errors of 78 and 81 degrees); summing over the radii first
+  averages that noise out (errors within 1.4 degrees).
+
 Both compute the upsampled polar image's spectrum from the FFT of the base
 samples (:func:`linear_upsampling_spectrum`): the same numbers as
 interpolating first, tested against that.
