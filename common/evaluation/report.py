@@ -8,7 +8,12 @@ Files: ``poses_tum.txt`` (a pose at every fused event, IMU rate: the same
 poses the MCAP log's pose channel carries), ``poses_kitti.txt`` with
 ``times.txt`` (one pose per radar scan), ``<sequence>.txt`` (Boreas input
 only: the Boreas odometry-benchmark file, one row per ``radar_poses.csv``
-row), ``metrics.json`` and the plots.
+row), ``metrics.json`` and the plots. With ground truth, also the ground truth
+the run was evaluated against, in the same world and body frame: ``gt_tum.txt``
+(every ground-truth pose at its own stamp; evo associates by time) and
+``gt_kitti.txt`` (the ground truth interpolated at the scan times, one row per
+``poses_kitti.txt`` row), so that ``evo_ape tum gt_tum.txt poses_tum.txt`` and
+``evo_ape kitti gt_kitti.txt poses_kitti.txt`` work on any result folder.
 """
 
 from __future__ import annotations
@@ -22,9 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..datasets.base import PoseSeries
+from ..geometry import interpolate_poses
 from ..pipeline.offline import RunResult
 from ..radar.odometry import PreparedScan, Registration
 from ..radar.translation import turn_image
+from .ape import absolute_pose_error
 from .formats import write_boreas, write_kitti, write_tum
 from .kitti import EvaluationError, Metrics, anchor_to_ground_truth, evaluate_trajectory, match_to_ground_truth
 
@@ -63,6 +70,10 @@ def run_metrics(result: RunResult, step: int) -> tuple[dict[str, Any], Metrics |
             metrics = evaluate_trajectory(result.ground_truth, result.trajectory, step=step, name=result.sequence)
         except EvaluationError as err:
             doc["evaluation_error"] = str(err)
+        try:  # what `evo_ape tum gt_tum.txt poses_tum.txt` prints
+            doc["ape_translation_m"] = absolute_pose_error(result.ground_truth, result.trajectory).to_dict()
+        except EvaluationError as err:
+            doc["ape_error"] = str(err)
     if metrics is not None:
         doc = {
             "translation_error_percent": metrics.translation_error_percent,
@@ -96,12 +107,37 @@ def write_run_outputs(
         at_gt, _ = match_to_ground_truth(gt, result.trajectory)
         write_boreas(out_dir / f"{result.sequence}.txt", _with_stamps(at_gt, gt.stamps))
     doc, metrics = run_metrics(result, step)
+    if gt is not None and len(gt) >= 2:
+        missing = write_ground_truth_files(out_dir, gt, result.scan_poses.t)
+        if missing:
+            doc["gt_kitti_error"] = missing
     doc["simulated"] = simulated
     doc["config"] = config
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     if plots:
         _write_plots(result, out_dir, metrics, resolution)
     return doc, metrics
+
+
+def write_ground_truth_files(out_dir: Path, gt: PoseSeries, scan_times: NDArray[np.float64]) -> str:
+    """``gt_tum.txt`` (the whole ground truth at its own stamps: evo pairs it
+    with ``poses_tum.txt`` by time, as the KITTI evaluation matches the
+    estimate to the ground-truth times) and ``gt_kitti.txt`` (the ground truth
+    at each scan time, for evo's row-by-row KITTI mode). A KITTI row cannot be
+    invented where the ground truth does not reach a scan time, so then
+    ``gt_kitti.txt`` is not written; the returned text says why ("" when
+    written)."""
+    write_tum(out_dir / "gt_tum.txt", gt)
+    outside = (scan_times < gt.t[0]) | (scan_times > gt.t[-1])
+    if outside.any():
+        (out_dir / "gt_kitti.txt").unlink(missing_ok=True)  # never leave an earlier run's file beside these poses
+        return (
+            f"gt_kitti.txt not written: {int(outside.sum())} of {len(scan_times)} scan times lie outside the "
+            f"ground truth's span [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s"
+        )
+    x, y, yaw = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, scan_times)
+    write_kitti(out_dir / "gt_kitti.txt", PoseSeries(scan_times, x, y, yaw))
+    return ""
 
 
 def _with_stamps(poses: PoseSeries, stamps: NDArray[np.int64]) -> PoseSeries:
