@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fdrio.bench import bench_radar
+from fdrio.bench import _timed, bench_radar
 from fdrio.config import RadarConfig
 from fdrio.datasets.constants import BOREAS_OLD
 from fdrio.datasets.oxford import OxfordReader, frd_to_flu
@@ -73,6 +73,26 @@ def oxford_pair_errors(root: str | Path, resolution: float = BOREAS_OLD.cart_res
                 "median_translation_error_percent": float(100.0 * np.median(trans)),
             }
         )
+    return rows
+
+
+def rotation_correlation_costs(root: str | Path, repeats: int, resolution: float = BOREAS_OLD.cart_resolution) -> list[dict]:
+    """CPU time (ms, median over ``repeats``) of the rotation signature (once
+    per scan) and the rotation estimate (once per pair) with each
+    ``rotation_correlation``, paper settings otherwise, on the first two
+    scans of an Oxford folder. CPU time, so that a loaded machine inflates it
+    less than the wall clock."""
+    scans = list(OxfordReader(Path(root)).scans())[:2]
+    rows = []
+    for correlation in ("2d", "radial_sum"):
+        front_end = RadarFrontEnd(dataclasses.replace(RadarConfig(), rotation_correlation=correlation), resolution)
+        a, b = (front_end.prepare(s) for s in scans)
+        rotation = front_end._rotation
+        rows.append({
+            "correlation": correlation,
+            "signature_ms": float(np.median(_timed(lambda: rotation.signature(a.spectrum), repeats)[1])),
+            "estimate_ms": float(np.median(_timed(lambda: rotation.estimate(a.signature, b.signature), repeats)[1])),
+        })
     return rows
 
 
@@ -147,6 +167,11 @@ if __name__ == "__main__":
         row = timing.row()
         print(f"{row['config']:8s} {row['stage']:15s} median {row['ms_median']:7.2f} ms  min {row['ms_min']:7.2f} ms  CPU {row['cpu_ms_median']:7.2f} ms")
     if args.oxford:
+        for row in rotation_correlation_costs(args.oxford, max(args.repeats, 5)):
+            print(
+                f"rotation_correlation {row['correlation']:10s} signature per scan {row['signature_ms']:6.2f} ms CPU"
+                f"  estimate per pair {row['estimate_ms']:6.2f} ms CPU"
+            )
         for row in oxford_pair_errors(args.oxford):
             print(
                 f"{row['config']:42s} yaw err deg {' '.join(f'{v:+.3f}' for v in row['yaw_error_deg'])}"
