@@ -21,6 +21,8 @@
 # the image). Every service exits when the run is over; `up` then returns.
 # Uses only Compose file features that both docker-compose 1.29 and
 # `docker compose` v2 read.
+# Mutual TLS and access control between the services, opt-in:
+#   docker compose -f docker-compose.yml -f docker-compose.secure.yml up   (see that file)
 
 x-fdrio: &fdrio
   image: ${FDRIO_IMAGE:-fdrio:latest}

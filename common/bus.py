@@ -24,14 +24,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import queue
+import re
 import signal
 import socket
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Mapping
 
 import zenoh
 
@@ -108,14 +110,47 @@ def loopback(port: int, *, hub: bool) -> BusSettings:
     return BusSettings(listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
 
 
+#: ``${NAME}`` or ``${NAME:-default}`` in a zenoh json5 file
+_ENV_REFERENCE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
+
+
+def expand_environment(text: str, environ: Mapping[str, str]) -> str:
+    """Replace ``${NAME}`` and ``${NAME:-default}`` with environment values.
+
+    Why: zenoh reads its file verbatim, but one secure configuration
+    (deploy/zenoh/secure-*.json5) serves every service, each with its own
+    certificate, on loopback and in containers; what differs comes from the
+    environment, as in docker compose and systemd. The default applies when
+    the variable is unset or empty; a reference without one to an unset
+    variable raises ``KeyError(NAME)``. Values are escaped as JSON string
+    content: a reference belongs inside a string (comments are expanded too).
+    """
+
+    def value(match: re.Match[str]) -> str:
+        name, default = match.group(1), match.group(2)
+        found = environ.get(name, "")
+        if not found and default is not None:
+            return default
+        if name not in environ:
+            raise KeyError(name)
+        return json.dumps(found)[1:-1]
+
+    return _ENV_REFERENCE.sub(value, text)
+
+
 def zenoh_config(settings: BusSettings) -> zenoh.Config:
-    """The zenoh configuration for these settings."""
+    """The zenoh configuration for these settings (a file's ``${NAME}``
+    references expanded from the environment: :func:`expand_environment`)."""
     if settings.zenoh_config is not None:
         path = Path(settings.zenoh_config)
         if not path.is_file():
             raise BusError(f"{path}: zenoh configuration file not found")
         try:
-            return zenoh.Config.from_file(str(path))
+            text = expand_environment(path.read_text(), os.environ)
+        except KeyError as err:
+            raise BusError(f"{path}: environment variable {err.args[0]} is not set (the file uses it)") from None
+        try:
+            return zenoh.Config.from_json5(text)
         except Exception as err:  # zenoh raises ZError for syntax and schema problems
             raise BusError(f"{path}: not a valid zenoh configuration: {err}") from None
     config = zenoh.Config()
@@ -132,7 +167,8 @@ def open_session(settings: BusSettings) -> zenoh.Session:
     except BusError:
         raise
     except Exception as err:
-        raise BusError(f"cannot open a zenoh session (listen {settings.listen}, connect {settings.connect}): {err}") from None
+        where = settings.zenoh_config or f"listen {settings.listen}, connect {settings.connect}"
+        raise BusError(f"cannot open a zenoh session ({where}): {err}") from None
 
 
 class Publisher:

@@ -28,6 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ZENOH_DIR = ROOT / "deploy" / "zenoh"
 SYSTEMD_DIR = ROOT / "deploy" / "systemd"
 COMPOSE_FILE = ROOT / "docker-compose.yml"
+#: the opt-in override for mutual TLS and access control
+SECURE_COMPOSE_FILE = ROOT / "docker-compose.secure.yml"
 #: compose service name -> `fdrio service` name
 COMPOSE_SERVICES = {"replay": "replay", "radar-odometry": "radar_odometry", "fusion": "fusion", "logger": "logger"}
 
@@ -53,9 +55,9 @@ def _compose(*args: str, env: dict[str, str] | None = None) -> str:
     return result.stdout
 
 
-def _service_blocks() -> dict[str, str]:
-    """Each top-level service's text in docker-compose.yml (by indentation)."""
-    text = COMPOSE_FILE.read_text()
+def _service_blocks(text: str | None = None) -> dict[str, str]:
+    """Each top-level service's text in docker-compose.yml, or in ``text`` (by indentation)."""
+    text = "\n" + (COMPOSE_FILE.read_text() if text is None else text)
     services = text[text.index("\nservices:\n"):]
     blocks = re.split(r"\n  (?=[a-z][\w-]*:\n)", services.split("\nvolumes:\n")[0])
     return {block.split(":", 1)[0]: block for block in blocks[1:]}
@@ -107,11 +109,27 @@ def test_compose_variables_are_passed_in_and_documented():
     passed = set(re.findall(r"^\s+(\w+):", environment, re.M))
     read = set(re.findall(r"\$\$\{?([A-Z_]+)", text))
     assert read and read <= passed, sorted(read - passed)
-    settings = set(re.findall(r"\$\{(FDRIO_\w+)", text))
+    # the settings of both compose files and those the secure zenoh configs read (fdrio.bus expands them)
+    secure = [SECURE_COMPOSE_FILE, *ZENOH_DIR.glob("secure-*.json5")]
+    settings = set(re.findall(r"\$\{(FDRIO_\w+)", text + "".join(p.read_text() for p in secure)))
     guide = (ROOT / "deploy" / "DEPLOY.md").read_text()
     documented = set(re.findall(r"^\| `(FDRIO_\w+)`(?:, `(FDRIO_\w+)`)?", guide, re.M))
     documented_names = {name for pair in documented for name in pair if name}
     assert settings == documented_names, (sorted(settings - documented_names), sorted(documented_names - settings))
+
+
+def test_the_secure_override_mounts_each_service_its_certificate_and_the_secure_config():
+    """With docker-compose.secure.yml every service reads the secure zenoh
+    config at the path its command names, knows its certificate's name, and
+    gets its own key only."""
+    resolved = _service_blocks(_compose("-f", str(SECURE_COMPOSE_FILE), "config", env={"FDRIO_TLS": "/srv/tls"}))
+    for compose_name, cli_name in COMPOSE_SERVICES.items():
+        block, name = resolved[compose_name], f"fdrio-{compose_name}"
+        (plain,) = re.findall(r"--zenoh-config\s+(/etc/fdrio/zenoh/[\w.-]+\.json5)", block)
+        secure = "secure-hub.json5" if cli_name == "logger" else "secure-peer.json5"
+        assert f"deploy/zenoh/{secure}:{plain}:ro" in block, compose_name
+        assert re.search(rf"FDRIO_TLS_NAME: {name}\n", block), compose_name
+        assert re.findall(r"/srv/tls/([\w-]+-key\.pem):", block) == [f"{name}-key.pem"], compose_name
 
 
 # --- Zenoh configurations -----------------------------------------------------
