@@ -47,8 +47,10 @@ umask 077  # the keys are readable by their owner only
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
 
+# openssl, its chatter kept unless it fails
+quiet_openssl() { openssl "$@" 2> "$WORK/openssl.log" || { cat "$WORK/openssl.log" >&2; return 1; }; }
 # P-256 keys: small, fast, and accepted by rustls (Zenoh's TLS).
-new_key() { openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1" 2> /dev/null; }
+new_key() { quiet_openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$1"; }
 
 if [[ ! -f "$DIR/ca.pem" ]]; then
     new_key "$DIR/ca-key.pem"
@@ -70,8 +72,8 @@ keyUsage = critical, digitalSignature
 extendedKeyUsage = serverAuth, clientAuth
 subjectAltName = DNS:localhost, IP:127.0.0.1, DNS:${name#fdrio-}, DNS:$name
 EOF
-    openssl x509 -req -in "$WORK/$name.csr" -CA "$DIR/ca.pem" -CAkey "$DIR/ca-key.pem" -CAcreateserial \
-        -CAserial "$WORK/ca.srl" -days "$DAYS" -sha256 -extfile "$WORK/$name.ext" -out "$DIR/$name.pem" 2> /dev/null
+    quiet_openssl x509 -req -in "$WORK/$name.csr" -CA "$DIR/ca.pem" -CAkey "$DIR/ca-key.pem" -CAcreateserial \
+        -CAserial "$WORK/ca.srl" -days "$DAYS" -sha256 -extfile "$WORK/$name.ext" -out "$DIR/$name.pem"
     openssl verify -CAfile "$DIR/ca.pem" "$DIR/$name.pem" > /dev/null
     echo "make-test-certs: $DIR/$name.pem (CN=$name)"
 done
