@@ -37,7 +37,8 @@ from typing import Any, Callable, Iterable, Mapping
 
 import zenoh
 
-from .messages import Keys, Message, Status, encode
+from .config import StreamConfig
+from .messages import Keys, Message, MessageError, Status, decode, encode
 
 #: the port a service connects to when nothing else is configured (zenoh's own default)
 DEFAULT_PORT = 7447
@@ -188,6 +189,21 @@ class Publisher:
         self.sent += 1
 
 
+class ForeignPublisher:
+    """Puts another protocol's samples (payload plus attachment) on one key.
+
+    Why apart from :class:`Publisher`: ROS 2 over rmw_zenoh carries CDR, not
+    fdrio messages, and an attachment on every sample (the ROS 2 bridge)."""
+
+    def __init__(self, publisher: Any) -> None:
+        self._publisher = publisher
+        self.sent = 0
+
+    def put(self, payload: bytes, attachment: bytes) -> None:
+        self._publisher.put(payload, attachment=attachment)
+        self.sent += 1
+
+
 class Inbox:
     """FIFO of (key, payload) from any number of subscriptions, in arrival order
     (zenoh keeps one sender's order on one link, and :meth:`Bus.subscribe`
@@ -236,11 +252,13 @@ class Latest:
 
 
 class AliveSet:
-    """The services whose liveliness tokens are currently present."""
+    """The services whose liveliness tokens are currently present, and since
+    when each one seen before has been gone."""
 
     def __init__(self, prefix: str) -> None:
         self._prefix = prefix
         self._names: set[str] = set()
+        self._gone_since: dict[str, float] = {}
         self._cond = threading.Condition()
 
     def on_sample(self, sample: Any) -> None:
@@ -248,13 +266,27 @@ class AliveSet:
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._names.add(name)
-            else:
+                self._gone_since.pop(name, None)
+            elif name in self._names:
                 self._names.discard(name)
+                self._gone_since[name] = time.monotonic()
             self._cond.notify_all()
 
     def names(self) -> set[str]:
         with self._cond:
             return set(self._names)
+
+    def seen(self, name: str) -> bool:
+        """Whether that service has been alive at some time (it may be gone now)."""
+        with self._cond:
+            return name in self._names or name in self._gone_since
+
+    def gone(self, names: Iterable[str]) -> dict[str, float]:
+        """Those of ``names`` that were alive once and are not now, with the
+        seconds since their token went away."""
+        now = time.monotonic()
+        with self._cond:
+            return {n: now - self._gone_since[n] for n in names if n in self._gone_since}
 
     def wait_for(self, names: Iterable[str], timeout: float, stop: threading.Event | None = None) -> set[str]:
         """Wait until every name is alive; returns the ones still missing."""
@@ -295,6 +327,92 @@ class ServiceStats:
             mean = self._latency_sum / self._latency_n if self._latency_n else 0.0
             self._latency_sum, self._latency_n = 0.0, 0
             return dict(self.counts), mean
+
+
+class PeerWatch:
+    """The services one service depends on: which are gone, for how long, and
+    whether to give up on them.
+
+    Zenoh withdraws a service's liveliness token when its session ends: at
+    once when the process dies on this host (the kernel closes its sockets),
+    within the transport lease (zenoh's default: 10 s) when a link goes
+    silent. Only services seen alive before count as gone, so a service that
+    starts before the others simply waits for them, as before.
+
+    While one is gone the status ``state`` says "waiting for NAME" and each
+    disappearance adds one to the ``peers_lost`` count; ``timeout_s`` (None:
+    wait for ever) bounds the wait, after which :meth:`check` gives the reason
+    to end.
+    """
+
+    def __init__(self, alive: AliveSet, names: Iterable[str], stats: ServiceStats, timeout_s: float | None) -> None:
+        self.alive, self.names, self.stats, self.timeout_s = alive, frozenset(names), stats, timeout_s
+        self._waiting: set[str] = set()
+        self._state_before = ""
+
+    def gone(self) -> dict[str, float]:
+        return self.alive.gone(self.names)
+
+    def check(self) -> str | None:
+        """Update the status; a reason to end when a peer stayed away too long."""
+        gone = self.gone()
+        for name in set(gone) - self._waiting:
+            self.stats.add("peers_lost")
+        if gone and not self._waiting:
+            self._state_before = self.stats.state
+        if gone:
+            self.stats.state = "waiting for " + ", ".join(sorted(gone))
+        elif self._waiting and self.stats.state.startswith("waiting for "):
+            self.stats.state = self._state_before
+        self._waiting = set(gone)
+        if self.timeout_s is not None and gone:
+            name, seconds = max(gone.items(), key=lambda item: item[1])
+            if seconds > self.timeout_s:
+                return f"{name} went away {seconds:.0f} s ago and has not come back (limit {self.timeout_s:.0f} s)"
+        return None
+
+
+def peer_limit(stream: StreamConfig) -> float | None:
+    """How long a service of this ``StreamConfig`` waits for a peer that went
+    away: ``peer_timeout_s`` in lossless mode (0: for ever), for ever in live
+    mode (a sensor may come back at any time)."""
+    if stream.mode != "lossless" or stream.peer_timeout_s <= 0:
+        return None
+    return float(stream.peer_timeout_s)
+
+
+class LatestValues:
+    """The newest payload of every key under a key expression, answered to
+    queries: a zenoh storage of depth one.
+
+    Why: a service restarted in the middle of a run needs what was said once
+    at its start (the ``init`` message) and where the others have got to (the
+    last state, scan, IMU sample, radar output). The logger hosts one for the
+    whole namespace (it hears everything anyway) and the replay one for its
+    ``init``, so a restarted service can :meth:`Bus.recall` them under
+    ``fdrio up``, docker compose and systemd alike.
+    """
+
+    def __init__(self) -> None:
+        self._values: dict[str, bytes] = {}
+        self._lock = threading.Lock()
+
+    def push(self, key: str, payload: bytes) -> None:
+        """Hold ``payload`` if it is a valid message for ``key``: a malformed
+        one never displaces the last good one."""
+        try:
+            decode(payload, key)
+        except MessageError:
+            return
+        with self._lock:
+            self._values[key] = payload
+
+    def on_query(self, query: Any) -> None:
+        wanted = query.key_expr
+        with self._lock:
+            matches = [(k, v) for k, v in self._values.items() if wanted.intersects(zenoh.KeyExpr(k))]
+        for key, payload in matches:
+            query.reply(key, payload)
 
 
 class Bus:
@@ -342,6 +460,17 @@ class Bus:
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._declared.append(self._session.declare_subscriber(key, handler))
 
+    def subscribe_foreign(self, key: str, sink: Callable[[str, bytes, bytes | None], None]) -> None:
+        """Deliver every sample on ``key`` to ``sink(key, payload, attachment)`` (another
+        protocol's samples, whose attachment matters; zenoh's thread, as :meth:`subscribe`)."""
+
+        def on_sample(sample: Any) -> None:
+            attachment = sample.attachment.to_bytes() if sample.attachment is not None else None
+            sink(str(sample.key_expr), sample.payload.to_bytes(), attachment)
+
+        handler = zenoh.handlers.Callback(on_sample, indirect=False)
+        self._declared.append(self._session.declare_subscriber(key, handler))
+
     def inbox(self, *keys: str) -> Inbox:
         box = Inbox()
         for key in keys:
@@ -353,6 +482,26 @@ class Bus:
         """Declare this service alive: call it after every subscription is
         declared, so a peer that sees the token can publish to it."""
         self._declared.append(self._session.liveliness().declare_token(self.keys.alive(self.service)))
+
+    # --- another protocol on the same session (the ROS 2 bridge) -----------------
+    @property
+    def session_id(self) -> str:
+        """This session's zenoh id as zenoh prints it (rmw_zenoh names it in its tokens)."""
+        return str(self._session.zid())
+
+    def foreign_publisher(self, key: str) -> ForeignPublisher:
+        """A publisher on any key with rmw_zenoh's QoS for a reliable keep-last
+        topic: reliable, dropping (not blocking) when congested."""
+        publisher = self._session.declare_publisher(
+            key, congestion_control=zenoh.CongestionControl.DROP, reliability=zenoh.Reliability.RELIABLE
+        )
+        self._declared.append(publisher)
+        return ForeignPublisher(publisher)
+
+    def declare_token(self, key: str) -> None:
+        """A liveliness token on any key (another protocol's discovery, e.g. ``@ros2_lv/...``);
+        it goes when the session closes."""
+        self._declared.append(self._session.liveliness().declare_token(key))
 
     def alive(self) -> AliveSet:
         """The set of live services in this namespace, kept up to date."""
@@ -368,6 +517,37 @@ class Bus:
         missing = self.alive().wait_for(services, timeout, stop)
         if missing and not (stop and stop.is_set()):
             raise BusError(f"{self.service}: no liveliness token from {sorted(missing)} within {timeout:.0f} s")
+
+    def watch(self, services: Iterable[str], timeout_s: float | None) -> PeerWatch:
+        """Watch the services this one depends on (see :class:`PeerWatch`)."""
+        return PeerWatch(self.alive(), services, self.stats, timeout_s)
+
+    # --- memory of the bus -----------------------------------------------------
+    def serve_latest(self, key_expr: str) -> LatestValues:
+        """Hold the newest payload of every key under ``key_expr`` and answer
+        :meth:`recall` queries with it (see :class:`LatestValues`)."""
+        store = LatestValues()
+        self.subscribe(key_expr, store.push)
+        self._declared.append(self._session.declare_queryable(key_expr, store.on_query, complete=False))
+        return store
+
+    def recall(self, key: str, timeout: float = 2.0) -> bytes | None:
+        """The newest payload on ``key`` that a :meth:`serve_latest` holds
+        (``None``: nobody holds one). Declare the subscriptions first, so
+        nothing published meanwhile falls between the answer and them."""
+        for reply in self._session.get(key, timeout=timeout):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+        return None
+
+    def recall_message(self, key: str, timeout: float = 2.0) -> Message | None:
+        """:meth:`recall`, decoded (``None`` also when the answer is not a
+        valid message for that key: a foreign store's)."""
+        payload = self.recall(key, timeout)
+        try:
+            return None if payload is None else decode(payload, key)
+        except MessageError:
+            return None
 
     # --- status --------------------------------------------------------------
     def start_status(self, period: float = 1.0) -> None:
@@ -401,6 +581,28 @@ class Bus:
             entity.undeclare()
         self._declared.clear()
         self._session.close()
+
+
+def run_router(settings: BusSettings, stop: threading.Event) -> None:
+    """Be a zenoh router until ``stop``: the hub of a site whose vehicles' services
+    run as clients (``deploy/zenoh/router.json5``); no separate zenohd needed.
+    Default settings: a router listening on ``settings.listen``."""
+    if settings.zenoh_config is not None:
+        config = zenoh_config(settings)
+    else:
+        config = zenoh.Config()
+        config.insert_json5("mode", json.dumps("router"))
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    try:
+        session = zenoh.open(config)
+    except Exception as err:
+        raise BusError(f"cannot start a zenoh router ({settings.zenoh_config or settings.listen}): {err}") from None
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        session.close()
 
 
 def stop_on_signals() -> threading.Event:
