@@ -6,31 +6,40 @@ session is what makes ``fdrio up`` and the end-to-end tests exercise the
 deployment, not a shortcut. This process is the zenoh hub (it listens on a free
 loopback port, the services connect to it and find each other by gossip) and
 watches the services' status messages; the logger exiting after the final
-end-of-stream marker is the signal that the run is complete.
+end-of-stream marker is the signal that the run is complete. Given a zenoh
+configuration file instead (a client of a site's router, say), every process
+uses that file and this one only watches.
+
+Supervision (:class:`fdrio.supervise.Supervisor`): a service that dies is
+started again after a back-off, up to ``RESTART_POLICY.max_restarts`` times;
+the restarted one resumes from what the bus remembers (see the services). The
+services die with this process (``FDRIO_PARENT_PID``: they get SIGTERM when it
+is gone). A restarted logger writes a new file beside the first
+(``<name>.1.mcap``, ...): :attr:`LaunchResult.mcaps` lists them in order.
 """
 
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
+import re
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fdrio.bus import Bus, free_port, loopback, settings_to_args
+from fdrio.bus import Bus, BusSettings, free_port, loopback, settings_to_args
 from fdrio.config import FdrioConfig
 from fdrio.messages import MessageError, Status, decode
+from fdrio.supervise import PARENT_PID_ENV, RestartPolicy, Supervisor
 
 #: start order: consumers first (the replay waits for their liveliness anyway)
 ORDER = ("logger", "fusion", "radar_odometry", "replay")
 
 #: seconds a service gets to exit by itself after a complete run
 SELF_EXIT_S = 10.0
-#: seconds it then gets after SIGINT, and after SIGTERM, before SIGKILL
-SIGNAL_GRACE_S = (5.0, 5.0)
+#: restarts of a failed service: 3, after 0.5, 1 and 2 s
+RESTART_POLICY = RestartPolicy()
 
 
 @dataclass
@@ -44,13 +53,18 @@ class LaunchResult:
     #: why the run failed ("" when it did not)
     failure: str = ""
     logs: dict[str, Path] = field(default_factory=dict)
+    #: times each service was restarted
+    restarts: dict[str, int] = field(default_factory=dict)
+    #: every log file the logger wrote, in order (more than one after a logger restart)
+    mcaps: list[Path] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         return not self.failure and all(code == 0 for code in self.exit_codes.values())
 
 
-def _command(name: str, config_path: Path | None, config: FdrioConfig, bus_args: list[str], sequence: Path, mcap: Path) -> list[str]:
+def service_command(name: str, config_path: Path | None, config: FdrioConfig, bus_args: list[str], sequence: Path, mcap: Path) -> list[str]:
+    """The command line of one service of a run (``sequence``: the replay's; ``mcap``: the logger's)."""
     base = [sys.executable, "-c", "import sys; from fdrio.cli import main; sys.exit(main())", "service", name]
     common = (["--config", str(config_path)] if config_path else []) + ["--vehicle", config.stream.vehicle] + bus_args
     if name == "logger":
@@ -61,25 +75,11 @@ def _command(name: str, config_path: Path | None, config: FdrioConfig, bus_args:
     return args
 
 
-def _stop(processes: dict[str, subprocess.Popen], self_exit_s: float) -> None:
-    """Wait for each process to end by itself, then SIGINT, SIGTERM, SIGKILL."""
-    for sig, grace in zip((None, signal.SIGINT, signal.SIGTERM), (self_exit_s, *SIGNAL_GRACE_S)):
-        running = [p for p in processes.values() if p.poll() is None]
-        if not running:
-            return
-        for process in running:
-            if sig is not None:
-                process.send_signal(sig)
-        deadline = time.monotonic() + grace
-        for process in running:
-            try:
-                process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-    for process in processes.values():
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+def log_files(mcap: Path) -> list[Path]:
+    """``<name>.mcap`` and the ``<name>.<n>.mcap`` a restarted logger wrote, in order."""
+    pattern = re.compile(re.escape(mcap.stem) + r"(?:\.(\d+))?" + re.escape(mcap.suffix))
+    found = [(m.group(1), p) for p in mcap.parent.glob(f"{mcap.stem}*{mcap.suffix}") if (m := pattern.fullmatch(p.name))]
+    return [p for _, p in sorted(found, key=lambda item: int(item[0] or 0))]
 
 
 def launch(
@@ -90,14 +90,23 @@ def launch(
     config_path: Path | None = None,
     timeout: float | None = None,
     stop: threading.Event | None = None,
+    bus: BusSettings | None = None,
 ) -> LaunchResult:
-    """Run ``sequence`` through the four services; the MCAP log goes to ``out_dir``."""
+    """Run ``sequence`` through the four services; the MCAP log goes to ``out_dir``
+    (replacing the previous run's). ``bus``: one zenoh configuration for every
+    process (default: a loopback hub in this process)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     mcap = out_dir / f"{Path(sequence).name or 'run'}.mcap"
-    port = free_port()
-    hub = Bus(loopback(port, hub=True), config.stream.vehicle, "launcher", config.stream.mode)
+    for old in log_files(mcap):
+        old.unlink()
+    if bus is None:
+        port = free_port()
+        hub_settings, service_settings = loopback(port, hub=True), loopback(port, hub=False)
+    else:
+        hub_settings = service_settings = bus
+    hub = Bus(hub_settings, config.stream.vehicle, "launcher", config.stream.mode)
     result = LaunchResult(mcap, {})
-    processes: dict[str, subprocess.Popen] = {}
+    supervisor = Supervisor(RESTART_POLICY, dict(os.environ, PYTHONUNBUFFERED="1", **{PARENT_PID_ENV: str(os.getpid())}))
     try:
         def on_status(key: str, payload: bytes) -> None:
             try:
@@ -108,23 +117,17 @@ def launch(
                 result.status[message.service] = message.counts
 
         hub.subscribe(hub.keys.status_all, on_status)
-        bus_args = settings_to_args(loopback(port, hub=False))
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        bus_args = settings_to_args(service_settings)
         for name in ORDER:
-            log = out_dir / f"{name}.log"
-            result.logs[name] = log
-            with open(log, "w") as sink:
-                processes[name] = subprocess.Popen(
-                    _command(name, config_path, config, bus_args, Path(sequence), mcap),
-                    stdout=sink, stderr=subprocess.STDOUT, env=env,
-                )
+            result.logs[name] = out_dir / f"{name}.log"
+            supervisor.start(name, service_command(name, config_path, config, bus_args, Path(sequence), mcap), result.logs[name])
         deadline = None if timeout is None else time.monotonic() + timeout
-        while not result.failure:
-            if processes["logger"].poll() is not None:
-                break
-            failed = [n for n, p in processes.items() if p.poll() not in (None, 0)]
-            if failed:
-                result.failure = f"{', '.join(failed)} failed (see {', '.join(str(result.logs[n]) for n in failed)})"
+        alive = hub.alive()
+        while not result.failure and not supervisor.children["logger"].done:
+            supervisor.poll(came_up=alive.seen)
+            if failed := [c.name for c in supervisor.given_up()]:
+                logs = ", ".join(str(result.logs[n]) for n in failed)
+                result.failure = f"{', '.join(failed)} failed (see {logs})"
             elif deadline is not None and time.monotonic() > deadline:
                 result.failure = f"the run did not finish within {timeout:.0f} s"
             elif stop is not None and stop.is_set():
@@ -132,9 +135,10 @@ def launch(
             else:
                 time.sleep(0.1)
     finally:
-        _stop(processes, SELF_EXIT_S if not result.failure else 0.0)
+        result.exit_codes = supervisor.stop(SELF_EXIT_S if not result.failure else 0.0)
         hub.close(linger=0)
-    result.exit_codes = {name: p.returncode for name, p in processes.items()}
+    result.restarts = supervisor.restarts()
+    result.mcaps = log_files(mcap)
     if not result.failure and not result.ok:
         bad = [f"{n} exited {c}" for n, c in result.exit_codes.items() if c != 0]
         result.failure = "; ".join(bad)

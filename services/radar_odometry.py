@@ -15,16 +15,18 @@ waiting (a ring of one) and counts the sequence numbers it never saw.
 from __future__ import annotations
 
 import multiprocessing
+import sys
 import threading
 import time
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 
-from fdrio.bus import Bus, BusSettings, Inbox, Latest, stop_on_signals
+from fdrio.bus import Bus, BusSettings, Inbox, Latest, PeerWatch, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig, RadarConfig
 from fdrio.datasets.base import RadarScan
 from fdrio.messages import Eos, Init, MessageError, OdomRadar, Scan, decode
 from fdrio.radar.odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, RadarOdometry
+from fdrio.supervise import exit_with_parent
 
 # --- worker side ---------------------------------------------------------------
 _front_ends: dict[float, RadarFrontEnd] = {}
@@ -51,7 +53,10 @@ def _prepare(payload: bytes, config: RadarConfig, resolution: float) -> tuple[tu
         message.t, message.azimuth_times, message.azimuths, message.power,
         message.range_resolution, message.range_offset, message.source,
     )
-    return header, _front_ends[resolution].prepare(scan), ""
+    try:
+        return header, _front_ends[resolution].prepare(scan), ""
+    except ValueError as err:  # a well-formed message the front end cannot use (too few azimuths, ...)
+        return header, None, f"{Scan.SCHEMA} {message.seq}: {err}"
 
 
 # --- service side ----------------------------------------------------------------
@@ -77,7 +82,7 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
     stream = config.stream
     workers = max(1, stream.workers)
     # spawned (not forked): the zenoh session's threads must not be copied
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=exit_with_parent)
     try:
         bus = Bus(settings, stream.vehicle, "radar_odometry", stream.mode)
         try:
@@ -91,7 +96,8 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
             bus.announce()
             bus.start_status()
             loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
-            loop.serve(control, scans, stop)
+            loop.resume()
+            loop.serve(control, scans, stop, bus.watch(["replay"], peer_limit(stream)))
             interrupted = stop.is_set()
             eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
             bus.stats.state = "stopped" if interrupted else "done"
@@ -117,9 +123,22 @@ class _Loop:
         self.eos = False
         self.sent_by_replay: int | None = None
 
-    def serve(self, control: Inbox, scans: Inbox | Latest, stop: threading.Event) -> None:
+    def resume(self) -> None:
+        """A restart mid-run: the run's init and the last scan answered, from the bus's memory."""
+        if (init := self.bus.recall(self.bus.keys.init)) is not None:
+            self._take((self.bus.keys.init, init))
+        if (answered := self.bus.recall_message(self.bus.keys.odom_radar)) is not None:
+            self.last_seq = answered.seq  # scans up to it were answered by the previous life
+            self.bus.stats.set("in", answered.seq + 1)
+
+    def serve(self, control: Inbox, scans: Inbox | Latest, stop: threading.Event, upstream: PeerWatch) -> None:
         live = scans is not control
         while not stop.is_set():
+            if self.eos:
+                upstream.names = frozenset()
+            if (reason := upstream.check()) is not None:
+                print(f"radar_odometry: ending: {reason}", file=sys.stderr)
+                break
             taken = False
             if len(self.pending) < self.depth:
                 if not self.eos:
@@ -147,7 +166,7 @@ class _Loop:
                 self._submit(payload)
             return True
         try:
-            message = decode(payload)
+            message = decode(payload, key)
         except MessageError:
             self._reject()
             return True
@@ -179,6 +198,9 @@ class _Loop:
                 self._reject()
                 continue
             seq = header[0]
+            if seq <= self.last_seq:  # resent by a restarted replay: answered already
+                self.bus.stats.add("duplicate")
+                continue
             if seq > self.last_seq + 1:
                 self.dropped += seq - self.last_seq - 1
                 self.bus.stats.set("dropped", self.dropped)

@@ -8,6 +8,16 @@ samples, then an end-of-stream marker with the counts. Pacing: real time
 and keeps at most a window of scans ahead of the odometry's outputs (the
 odometry's messages are the acknowledgements), so memory stays bounded however
 fast the disk is.
+
+Faults (lossless mode). While a consumer's liveliness token is gone the
+replay pauses, up to ``stream.peer_timeout_s``, then fails (exit 1). When the
+radar odometry comes back (restarted), the scans its previous life had in
+flight are written off: they will never be answered, and its consumers count
+them as lost. A restarted replay resumes: it recalls the run's init and the
+last scan and IMU sample the bus has seen (:meth:`fdrio.bus.Bus.recall`, the
+logger holds them) and goes on after them without a second init; pacing
+starts again from there. The replay also holds its init for any restarted
+service to recall.
 """
 
 from __future__ import annotations
@@ -21,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fdrio.bus import Bus, BusError, BusSettings, stop_on_signals
+from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode
+from fdrio.messages import Eos, Imu, Init, MessageError, Scan, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
 
 #: the services a replay waits for in lossless mode
@@ -35,33 +45,70 @@ CONSUMERS = ("radar_odometry", "fusion", "logger")
 class Credit:
     """Scans published minus scans the odometry has answered for."""
 
-    def __init__(self, window: int) -> None:
+    def __init__(self, window: int, stats: ServiceStats) -> None:
         self.window = window
+        self.stats = stats
         self._answered = -1
         self._cond = threading.Condition()
-        self.rejected = 0
 
     def on_payload(self, key: str, payload: bytes) -> None:
         try:
-            message = decode(payload)
+            message = decode(payload, key)
         except MessageError:
-            self.rejected += 1
+            self.stats.add("rejected")
             return
-        if isinstance(message, OdomRadar):
-            with self._cond:
-                self._answered = max(self._answered, message.seq)
-                self._cond.notify_all()
+        self.answer(message.seq)
 
-    def wait(self, seq: int, stop: threading.Event, gone: Callable[[], set[str]]) -> None:
-        """Block until scan ``seq`` may go out (fewer than ``window`` unanswered).
+    def answer(self, seq: int) -> None:
+        """Scans up to ``seq`` need no answer any more (answered, or written off)."""
+        with self._cond:
+            self._answered = max(self._answered, seq)
+            self._cond.notify_all()
 
-        Raises :class:`BusError` when a consumer's liveliness token disappears
-        meanwhile: its answers will never come, and waiting would hang the run."""
+    def wait(self, seq: int, stop: threading.Event, gone: Callable[[], dict[str, float]]) -> bool:
+        """Block until scan ``seq`` may go out (fewer than ``window``
+        unanswered); False when a consumer went away meanwhile (its answers
+        may never come: the caller deals with it, then waits again)."""
         with self._cond:
             while seq - self._answered > self.window and not stop.is_set():
-                if missing := gone():
-                    raise BusError(f"replay: {', '.join(sorted(missing))} went away in the middle of the run")
+                if gone():
+                    return False
                 self._cond.wait(0.1)
+            return True
+
+
+class Consumers:
+    """Lossless mode: the replay's consumers, and what to do when one goes away."""
+
+    def __init__(self, watch: PeerWatch, credit: Credit) -> None:
+        self.watch, self.credit = watch, credit
+
+    def hold(self, stop: threading.Event, last_scan: int) -> None:
+        """Pause while a consumer is gone (:class:`BusError` once one stays
+        away too long); a radar odometry that came back lost the scans up to
+        ``last_scan`` that it had not answered."""
+        gone = set(self.watch.gone())
+        if not gone:
+            return
+        while self.watch.gone() and not stop.is_set():
+            if (reason := self.watch.check()) is not None:
+                raise BusError(f"replay: {reason}")
+            gone |= set(self.watch.gone())
+            stop.wait(0.05)
+        self.watch.check()
+        if "radar_odometry" in gone:
+            self.credit.answer(last_scan)
+
+
+def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> tuple[Init, int, int, int] | None:
+    """Where a restarted replay goes on: (the run's init, the last scan and
+    IMU sample the bus has seen, the last scan answered), or None for a
+    first start (no init of this very sequence remembered)."""
+    init = bus.recall_message(bus.keys.init)
+    if not (isinstance(init, Init) and (init.sequence, init.n_scans, init.t) == (reader.name, n_scans, t0)):
+        return None
+    seqs = [getattr(bus.recall_message(key), "seq", -1) for key in (bus.keys.scan, bus.keys.imu, bus.keys.odom_radar)]
+    return init, seqs[0], seqs[1], seqs[2]
 
 
 def _read(reader: SequenceReader, path: Path) -> RadarScan | str:
@@ -115,32 +162,50 @@ def run(
     x, y, yaw = initial_pose(reader.ground_truth(), t0)
     bus = Bus(settings, stream.vehicle, "replay", stream.mode)
     try:
-        credit = Credit(window=2 * max(1, stream.workers) + 2)
+        credit = Credit(2 * max(1, stream.workers) + 2, bus.stats)
         bus.subscribe(bus.keys.odom_radar, credit.on_payload)
         scan_pub, imu_pub = bus.publisher(bus.keys.scan), bus.publisher(bus.keys.imu)
         init_pub, eos_pub = bus.publisher(bus.keys.init, control=True), bus.publisher(bus.keys.eos, control=True)
+        held_init = bus.serve_latest(bus.keys.init)
+        resolution = cart_resolution(config, reader.format_name)
+        n_imu_total = len(events) - len(scans)
+        init = Init(0, t0, x, y, yaw, reader.name, reader.format_name, resolution, len(scans), n_imu_total)
+        resumed = _resume_after(bus, reader, t0, len(scans))
+        last_scan, last_imu = -1, -1
+        if resumed is not None:
+            init, last_scan, last_imu, answered = resumed
+            held_init.push(bus.keys.init, encode(init))
+            credit.answer(answered)
+            scan_pub.sent, imu_pub.sent = last_scan + 1, last_imu + 1  # the run's totals go on
+            bus.stats.add("resumed")
         bus.announce()
         bus.start_status()
         bus.wait_for(wait_for, ready_timeout, stop)
-        alive = bus.alive()
+        consumers = Consumers(bus.watch(wait_for, peer_limit(stream)), credit)
         bus.stats.state = "running"
-        resolution = cart_resolution(config, reader.format_name)
-        n_imu_total = len(events) - len(scans)
-        init_pub.put(Init(0, t0, x, y, yaw, reader.name, reader.format_name, resolution, len(scans), n_imu_total))
-        started, n_imu = time.monotonic(), 0
-        decoded = _read_ahead(reader, scans, depth=2)
+        if resumed is None:
+            init_pub.put(init)
+        started, paced_from, n_imu = time.monotonic(), None, 0
+        decoded = _read_ahead(reader, [e for e in scans if e.seq > last_scan], depth=2)
         for event in events:
             if stop.is_set():
                 break
-            event_time = event.t if isinstance(event, ImuEvent) else event.time
+            is_imu = isinstance(event, ImuEvent)
+            if event.seq <= (last_imu if is_imu else last_scan):  # the previous life published it
+                n_imu += is_imu
+                continue
+            event_time = event.t if is_imu else event.time
+            paced_from = event_time if paced_from is None else paced_from
             if stream.rate > 0:
-                stop.wait(max(0.0, started + (event_time - t0) / stream.rate - time.monotonic()))
-            if isinstance(event, ImuEvent):
+                stop.wait(max(0.0, started + (event_time - paced_from) / stream.rate - time.monotonic()))
+            if stream.mode == "lossless":
+                consumers.hold(stop, scan_pub.sent - 1)
+            if is_imu:
                 imu_pub.put(Imu(event.seq, event.t, event.wz, event.ax, event.ay, event.radar_before))
                 n_imu += 1
                 continue
-            if stream.mode == "lossless":
-                credit.wait(event.seq, stop, lambda: set(wait_for) - alive.names())
+            while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):
+                consumers.hold(stop, scan_pub.sent - 1)
             message = _scan_message(event, next(decoded), n_imu)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)
@@ -148,7 +213,6 @@ def run(
             bus.stats.set("imu_out", imu_pub.sent)
         decoded.close()
         interrupted = stop.is_set()
-        bus.stats.set("rejected", credit.rejected)
         elapsed_ms = int(1000 * (time.monotonic() - started))
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))
         bus.stats.state = "stopped" if interrupted else "done"

@@ -4,6 +4,9 @@ Starts replay, radar_odometry, fusion and logger as separate processes talking
 Zenoh on loopback, replays the sequence, writes the MCAP log into ``--out``,
 stops everything, and prints the metrics computed from that log (so what is
 printed is what a user would get from ``fdrio evaluate --est RUN.mcap``).
+A service that dies is restarted (see :mod:`fdrio.services.launcher`); the
+restarts are printed, and when the logger itself was restarted the metrics
+come from its files together.
 """
 
 from __future__ import annotations
@@ -14,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bus import BusSettings
 from ..config import to_toml
+from ..datasets.base import PoseSeries
 from ._common import add_config_arguments, config_from_args
 from .service import with_stream_overrides
 
@@ -27,6 +32,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed (default: stream.rate)")
     parser.add_argument("--mode", choices=("lossless", "live"), default=None, help="delivery mode (default: stream.mode)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    parser.add_argument(
+        "--zenoh-config", type=Path, default=None, metavar="FILE",
+        help="zenoh json5 file for every process (e.g. a client of a site's router; default: a private loopback hub)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -38,14 +47,25 @@ def _default_sequence() -> Path:
     return Path(demo_sequence_path())
 
 
-def _print_metrics(mcap: Path, sequence: Path) -> None:
+def read_run_poses(mcaps: list[Path]) -> PoseSeries:
+    """The trajectory of a run logged in one or more files (a restarted
+    logger's), in time order, each time once."""
+    from ..mcaplog import read_poses
+
+    parts = [read_poses(path) for path in mcaps]
+    t, x, y, yaw = (np.concatenate([getattr(p, name) for p in parts]) for name in ("t", "x", "y", "yaw"))
+    order = np.argsort(t, kind="stable")
+    keep = np.r_[True, np.diff(t[order]) > 0]
+    return PoseSeries(t[order][keep], x[order][keep], y[order][keep], yaw[order][keep])
+
+
+def _print_metrics(mcaps: list[Path], sequence: Path) -> None:
     from ..datasets.registry import open_sequence
     from ..evaluation.kitti import EvaluationError, evaluate_trajectory
     from ..geometry import interpolate_poses
-    from ..mcaplog import read_poses
     from .run import default_step
 
-    poses = read_poses(mcap)
+    poses = read_run_poses(mcaps)
     print(f"poses in the log: {len(poses)}")
     reader = open_sequence(sequence)
     gt = reader.ground_truth()
@@ -74,12 +94,15 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     resolved = args.out / "config.toml"
     resolved.write_text(to_toml(config))
-    result = launch(sequence, args.out, config, config_path=resolved, timeout=args.timeout)
+    bus = BusSettings(zenoh_config=args.zenoh_config) if args.zenoh_config is not None else None
+    result = launch(sequence, args.out, config, config_path=resolved, timeout=args.timeout, bus=bus)
     for name, counts in sorted(result.status.items()):
         print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    if restarted := {name: n for name, n in result.restarts.items() if n}:
+        print("restarted: " + ", ".join(f"{name} {n}x" for name, n in sorted(restarted.items())))
     if not result.ok:
         print(f"fdrio up: {result.failure}", file=sys.stderr)
         return 1
-    print(f"log: {result.mcap}")
-    _print_metrics(result.mcap, sequence)
+    print("log: " + ", ".join(str(path) for path in result.mcaps))
+    _print_metrics(result.mcaps, sequence)
     return 0
