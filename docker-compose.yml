@@ -32,7 +32,10 @@ x-fdrio: &fdrio
     args:
       BASE_IMAGE: ${FDRIO_BASE_IMAGE:-python:3.11-slim}
   user: "${FDRIO_UID:-0}:${FDRIO_GID:-0}"
-  restart: "no"
+  # A service that fails (crash, SIGKILL, exit != 0) is started again, at
+  # most 5 times; the restarted one resumes from what the logger remembers
+  # (README, Reliability). One that ends its run exits 0 and stays down.
+  restart: on-failure:5
   init: true
   # Least privilege: nothing but the volumes and /tmp is writable, no
   # capabilities, no privilege gain (the services need none of them).
