@@ -1,0 +1,153 @@
+"""Faults and load on a simulated drive through ``fdrio up``'s launcher:
+radar_odometry, fusion and replay each killed with SIGKILL in one run and
+restarted (the run completes, the gaps are counted, the trajectory goes on
+and is as good as its gaps allow), and live mode at 20 x real time (every
+scan is answered or counted dropped)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdrio import messages as m
+from fdrio.bus import Bus, free_port, loopback
+from fdrio.config import load_config
+from fdrio.datasets.registry import open_sequence
+from fdrio.geometry import interpolate_poses
+from fdrio.pipeline import Fusion, ImuEvent, ScanEvent, initial_pose, run_offline, sensor_events
+from fdrio.presets import DEFAULT_PRESET
+from fdrio.services.launcher import launch
+from fdrio.supervise import command_line, descendants
+from reliability_helpers import StatusBoard, alive_pids, raw_messages, service_pids, wait_until
+
+VEHICLE = "drive"
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 s of the simulator's drive (80 scans), moving from the start."""
+    from fdrio.sim.config import RouteConfig, SimConfig
+    from fdrio.sim.sequence import simulate_sequence
+
+    config = SimConfig(seed=4, seconds=20.0, workers=2, route_config=RouteConfig(initial_rest=0.5))
+    return simulate_sequence(config, tmp_path_factory.mktemp("drive"), "boreas", progress=False)
+
+
+@pytest.fixture(scope="module")
+def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
+    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\n')
+    return path
+
+
+def _end_error(t: float, x: float, y: float, gt) -> float:
+    gx, gy, _ = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, np.array([t]))
+    return float(np.hypot(x - gx[0], y - gy[0]))
+
+
+def _kill(name: str) -> list[int]:
+    """SIGKILL the service ``name`` (a child of this process's launcher); its children then."""
+    pid = service_pids(os.getpid())[name]
+    below = descendants(pid)
+    os.kill(pid, signal.SIGKILL)
+    return below
+
+
+@pytest.mark.slow
+def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Path, config_path: Path, tmp_path: Path) -> None:
+    port = free_port()
+    tester = Bus(loopback(port, hub=True), VEHICLE, "tester")
+    board = StatusBoard(tester)
+    config = load_config(config_path)
+    outcome: dict = {}
+    runner = threading.Thread(target=lambda: outcome.update(result=launch(
+        drive, tmp_path / "out", config, config_path=config_path, timeout=600, bus=loopback(port, hub=False),
+    )))
+    orphans: dict[str, list[int]] = {}
+    try:
+        runner.start()
+        for name, scans in (("radar_odometry", 16), ("fusion", 36), ("replay", 56)):
+            wait_until(lambda: board.count("replay", "scan_out") >= scans, 300, f"{scans} scans replayed")
+            below = _kill(name)
+            wait_until(lambda: name not in tester.alive().names(), 30, f"{name}'s token to go")
+            wait_until(lambda: name in tester.alive().names(), 120, f"{name} to be restarted")
+            deadline = time.monotonic() + 10
+            while alive_pids(below) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            orphans[name] = [(pid, command_line(pid)[-2:]) for pid in alive_pids(below)]
+        runner.join(600)
+    finally:
+        tester.close(linger=0)
+    result = outcome["result"]
+    assert result.ok, result.failure
+    assert result.restarts == {"logger": 0, "fusion": 1, "radar_odometry": 1, "replay": 1}
+    assert orphans == {"radar_odometry": [], "fusion": [], "replay": []}  # the workers died with their service
+
+    # the gaps are counted, in the status messages and in the log
+    keys = m.Keys(VEHICLE)
+    fusion_status = raw_messages(result.mcaps, keys.status("fusion"))[-1].counts
+    assert fusion_status["scans_lost"] >= 1 and fusion_status["radar_gap_ms"] > 0 and fusion_status["resumed"] == 1
+    assert result.status["fusion"]["scans_lost"] == fusion_status["scans_lost"]
+    assert raw_messages(result.mcaps, keys.status("replay"))[-1].counts["resumed"] == 1
+
+    # the trajectory goes on: finite, in time order, no jump
+    poses = raw_messages(result.mcaps, keys.pose)
+    t = np.array([p.t for p in poses])
+    xy = np.array([[p.x, p.y] for p in poses])
+    assert np.isfinite(xy).all() and np.all(np.diff(t) >= 0)
+    steps = np.hypot(*np.diff(xy, axis=0).T)
+    assert np.all(steps <= 25.0 * np.maximum(np.diff(t), 0.01) + 0.05)  # never faster than 25 m/s
+
+    # and it is as good as the gaps allow: an offline fusion fed exactly what
+    # the streamed one got (the offline registrations; none for what it lost)
+    reader = open_sequence(drive)
+    offline = run_offline(reader, config, workers=1, progress=False)
+    gt = reader.ground_truth()
+    fused_t = set(np.round(t, 6))
+    odom = {o.seq: o for o in raw_messages(result.mcaps, keys.odom_radar)}
+    events = list(sensor_events(reader, config))
+    scans = [e for e in events if isinstance(e, ScanEvent)]
+    counterfactual = Fusion(config, scans[0].time, initial_pose(gt, scans[0].time))
+    for event in events:
+        if isinstance(event, ImuEvent):
+            if round(event.t, 6) in fused_t:
+                counterfactual.on_imu(event)
+            continue
+        stamp, measurement = offline.radar_outputs[event.seq]
+        if round(stamp, 6) in fused_t:  # the streamed fusion used this scan's output
+            streamed = odom.get(event.seq)
+            counterfactual.on_radar(stamp, measurement if streamed is not None and streamed.kind == "measurement" else None)
+    cf = counterfactual.trajectory()
+    full = offline.trajectory
+    errors = {
+        "offline": _end_error(full.t[-1], full.x[-1], full.y[-1], gt),
+        "offline with the stream's gaps": _end_error(cf.t[-1], cf.x[-1], cf.y[-1], gt),
+        "streamed with kills": _end_error(t[-1], xy[-1, 0], xy[-1, 1], gt),
+    }
+    print(f"end-point errors (m): {errors}; fusion counts: {fusion_status}")
+    # the growth over the offline run is what the gaps' IMU-only drift explains
+    # (0.1 m: what resuming cannot restore, the filter's extra states and the first pair after the odometry restart)
+    assert errors["streamed with kills"] - errors["offline"] <= max(0.0, errors["offline with the stream's gaps"] - errors["offline"]) + 0.1
+
+
+def test_live_mode_at_20x_real_time_counts_every_drop(drive: Path, config_path: Path, tmp_path: Path) -> None:
+    config = load_config(config_path)
+    config.stream.mode, config.stream.rate = "live", 20.0
+    result = launch(drive, tmp_path / "out", config, config_path=config_path, timeout=300)
+    assert result.ok, result.failure
+    keys = m.Keys(VEHICLE)
+    eos = {e.source: e.counts for e in raw_messages(result.mcaps, keys.eos)}
+    odom = raw_messages(result.mcaps, keys.odom_radar)
+    assert len(odom) + eos["radar_odometry"]["dropped"] == eos["replay"]["scan"]  # outputs + drops = inputs
+    assert [o.seq for o in odom] == sorted({o.seq for o in odom})
+    poses = raw_messages(result.mcaps, keys.pose)
+    assert eos["fusion"]["pose"] == len(poses) > 0 and all(np.isfinite([p.x, p.y, p.yaw]).all() for p in poses)
+    latency = np.array([o.latency for o in odom]) * 1000
+    print(f"live 20x: {eos['replay']['scan']} scans, {len(odom)} answered, {eos['radar_odometry']['dropped']} dropped; "
+          f"odometry latency p50 {np.percentile(latency, 50):.0f} ms, p99 {np.percentile(latency, 99):.0f} ms")
