@@ -15,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "ablation",
         help="reproduce the paper's ablation (Table IV) on one sequence",
-        description="Radar only, IMU + KF, radar + KF, IMU + radar + KF, + gyro bias, + HPF, full FD-RIO: "
+        description="Radar only, IMU + KF, radar + KF, IMU + radar + KF, + gyro bias, + HPF, full FD-RIO, "
+        "and two yardsticks without a filter (gyro heading + radar translation; IMU dead reckoning): "
         "KITTI drift of each. Prints a markdown table; writes ablation.md and ablation.json into --out.",
     )
     add_sequence_arguments(parser)

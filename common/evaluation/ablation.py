@@ -8,7 +8,14 @@ Rows, as the paper numbers them:
 4. IMU, radar and KF, without the high-pass filter and without gyro bias;
 5. #4 with the gyro bias;
 6. #4 with the high-pass filter;
-7. #4 with both (FD-RIO).
+7. #4 with both (FD-RIO);
+
+and two yardsticks of no filter at all, scored the same way
+(:mod:`fdrio.baselines`):
+
+8. gyro heading + radar translation, the gyro bias from the standstill the
+   radar sees at the start (no ground truth);
+9. IMU dead reckoning, calibrated on that standstill.
 
 Rows 1-3 use the paper's radar pipeline (high-pass filter on). The radar
 front end runs once per distinct radar configuration (with and without the
@@ -109,7 +116,18 @@ def run_ablation(
             rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
         except EvaluationError as err:
             rows.append(AblationRow(number, name, None, str(err)))
+    rows += _yardstick_rows(reader, gt, step, workers, progress, first_number=len(rows) + 1)
     return rows, gyro_bias
+
+
+def _yardstick_rows(
+    reader: SequenceReader, gt: PoseSeries, step: int, workers: int | None, progress: bool, first_number: int
+) -> list[AblationRow]:
+    """Rows 8 and 9 (see the module docstring), numbered on from the paper's."""
+    from ..baselines.comparison import run_methods, yardsticks
+
+    compared = run_methods(yardsticks(reader, workers=workers, progress=progress), gt, step)
+    return [AblationRow(first_number + i, row.name, row.metrics, row.error) for i, row in enumerate(compared)]
 
 
 def ablation_markdown(rows: list[AblationRow], sequence: str) -> str:

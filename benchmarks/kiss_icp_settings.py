@@ -1,0 +1,103 @@
+"""How KISS-ICP's radar settings (k, threshold, voxel) were chosen, once.
+
+Usage: ``python benchmarks/kiss_icp_settings.py SEQ [SEQ ...] [--workers N] [--json F]``
+
+Each drive is decoded once (the 24 strongest bins of every azimuth are
+kept, which is all any setting here reads); then KISS-ICP runs for the
+issue's starting point (12 returns per azimuth above 0.25, voxel 0.8 m) and
+for one-at-a-time changes of each knob, and every run is scored with the
+same KITTI 2-D drift as ``fdrio compare``. The setting kept in
+:data:`fdrio.baselines.kiss_icp_peer.DEFAULT` is the one with the best mean
+over the drives given; it is not tuned per sequence. The README ("Peers and
+baselines") holds the table this printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fdrio.baselines.kiss_icp_peer import DEFAULT, KissRadarConfig, in_world, register_clouds, strongest_returns
+from fdrio.baselines.method import NotApplicable
+from fdrio.baselines.scan_pool import load_scans
+from fdrio.cli.run import default_step
+from fdrio.config import FdrioConfig
+from fdrio.datasets.base import RadarScan
+from fdrio.datasets.registry import open_sequence
+from fdrio.evaluation.kitti import EvaluationError, evaluate_trajectory
+from fdrio.pipeline.events import selected_scans
+
+#: the most returns per azimuth any setting below reads
+KEEP = 24
+SETTINGS = [
+    DEFAULT,
+    *(dataclasses.replace(DEFAULT, k=k) for k in (6, 24)),
+    *(dataclasses.replace(DEFAULT, threshold=t) for t in (0.15, 0.35)),
+    *(dataclasses.replace(DEFAULT, voxel_size=v) for v in (0.5, 1.2)),
+]
+
+
+def _strongest_only(keep: int, scan: RadarScan) -> RadarScan:
+    """The scan with every bin but the ``keep`` strongest of each azimuth zeroed
+    (the same k strongest for any k <= keep), stored sparse to travel cheaply."""
+    bins = np.argpartition(scan.power, scan.n_bins - keep, axis=1)[:, -keep:]
+    return dataclasses.replace(scan, power=np.stack((bins, np.take_along_axis(scan.power, bins, axis=1))).astype(np.uint16))
+
+
+def _expanded(sparse: RadarScan, n_bins: int) -> RadarScan:
+    power = np.zeros((sparse.power.shape[1], n_bins), np.uint8)
+    np.put_along_axis(power, sparse.power[0].astype(np.intp), sparse.power[1].astype(np.uint8), axis=1)
+    return dataclasses.replace(sparse, power=power)
+
+
+def _label(s: KissRadarConfig) -> str:
+    return f"k {s.k}, > {s.threshold:g}, voxel {s.voxel_size:g} m"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sequences", nargs="+", type=Path)
+    parser.add_argument("--workers", type=int)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    results: dict[str, dict[str, dict]] = {_label(s): {} for s in SETTINGS}
+    for path in args.sequences:
+        reader = open_sequence(path)
+        n_bins = reader.read_scan(reader.scan_paths()[0]).n_bins
+        paths = [p for _, p in selected_scans(reader, FdrioConfig())]
+        factory = functools.partial(functools.partial, _strongest_only, KEEP)
+        cached = [loaded.value for loaded in load_scans(reader, paths, factory, args.workers) if loaded.value is not None]
+        gt, step = reader.ground_truth(), default_step(reader.format_name)
+        for settings in SETTINGS:
+            tick = time.perf_counter()
+            clouds = (strongest_returns(_expanded(scan, n_bins), settings.k, settings.threshold) for scan in cached)
+            try:
+                registered = register_clouds(clouds, settings)
+                metrics = evaluate_trajectory(gt, in_world(registered, gt), step=step)
+                cell = {"t": metrics.translation_error_percent, "r": metrics.rotation_error_deg_per_100m,
+                        "ms_per_frame": 1e3 * registered.register_s / max(len(registered.times), 1)}
+            except (NotApplicable, EvaluationError) as err:
+                cell = {"error": str(err)}
+            results[_label(settings)][reader.name] = cell
+            print(f"{reader.name}: {_label(settings)}: {cell} ({time.perf_counter() - tick:.0f} s)", flush=True)
+    names = [open_sequence(p).name for p in args.sequences]
+    print("\n| setting | " + " | ".join(names) + " | mean t % / deg/100m | ms/frame |")
+    print("|---" * (len(names) + 3) + "|")
+    for label, cells in results.items():
+        ok = [c for c in cells.values() if "t" in c]
+        per = [f"{c['t']:.2f} / {c['r']:.3f}" if "t" in c else "n/a" for c in cells.values()]
+        mean = f"{np.mean([c['t'] for c in ok]):.2f} / {np.mean([c['r'] for c in ok]):.3f}" if len(ok) == len(cells) else "n/a"
+        ms = f"{np.mean([c['ms_per_frame'] for c in ok]):.1f}" if ok else "n/a"
+        print(f"| {label} | " + " | ".join(per) + f" | {mean} | {ms} |")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
