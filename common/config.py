@@ -106,6 +106,14 @@ class RadarConfig:
     #: Off in the refined preset too: on the simulated drives it removes that
     #: bias and nearly halves radar-only drift, but the fused drift got worse
     motion_compensation: bool = False
+    #: take each pair's rotation from the IMU: the later image is turned back
+    #: by the gyro's integrated turn over the pair (when the IMU covers it)
+    #: instead of by a radar estimate, and the radar then measures the
+    #: translation only. Off in the paper. Why: the gyro's turn over a
+    #: quarter second is far more precise than any image estimate (its bias
+    #: moves it by thousandths of a degree), it is not biased by the motion
+    #: distortion, and it spares the whole rotation search
+    gyro_prior: bool = False
 
 
 @dataclass
@@ -147,6 +155,22 @@ class KalmanConfig:
     #: body-frame kinematics dv/dt = a - w x v in the prediction (paper: off),
     #: so the centripetal acceleration of a turn is not integrated into vy
     rotating_frame: bool = False
+    #: the radar velocity is the MEAN over its scan pair (displacement / dt),
+    #: which under the constant-acceleration model is the velocity half a pair
+    #: before the later scan: ``H`` gets ``-dt/2`` on the accelerations (and
+    #: the chord is turned to the mid-pair heading). Off in the paper, which
+    #: takes it as the velocity at the later scan: a lag of dt/2 that reads
+    #: every speed-up as too slow and every braking as too fast
+    radar_mean_velocity: bool = False
+    #: hold the zero-rate update at every IMU sample for as long as the last
+    #: radar measurement said "standing still", not only at the radar's own
+    #: instants: the bias is then the mean gyro over the whole stop (0 = off)
+    stationary_hold: bool = False
+    #: how the fused velocity is integrated between two events: "hold" (the
+    #: velocity after the earlier event over the whole interval) or
+    #: "trapezoid" (the mean of the velocities after both events: exact for a
+    #: velocity that changes linearly, where "hold" lags by half an IMU period)
+    integration: str = "hold"
 
 
 @dataclass
@@ -169,6 +193,18 @@ class StreamConfig:
     #: test hook: extra seconds radar_odometry spends per scan, to overload it
     #: on purpose (0 = off, the only sensible value outside tests)
     debug_delay_s: float = 0.0
+    #: lossless mode: how long a service waits for one it depends on whose
+    #: liveliness token went away (a crashed upstream, for the replay a
+    #: consumer) before it ends cleanly with its end of stream; enough for a
+    #: supervisor's restart (fdrio up, compose, systemd: a few seconds).
+    #: 0 = wait for ever. Live mode always waits (sensors come back)
+    peer_timeout_s: float = 30.0
+    #: the logger closes its open MCAP chunk and fsyncs the file at least this
+    #: often (wall clock, seconds), so a power cut loses at most this much of
+    #: the log; 0 = only when a chunk fills (1 MB or 1 s of sensor time)
+    fsync_seconds: float = 2.0
+    #: MCAP chunk compression: "zstd", "lz4" or "none"
+    mcap_compression: str = "zstd"
 
 
 @dataclass
@@ -392,7 +428,13 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.skip must be >= 1, got {r.skip}")
     if r.resolution is not None and r.resolution <= 0:
         raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
+    if config.kalman.integration not in ("hold", "trapezoid"):
+        raise ConfigError(f"kalman.integration must be 'hold' or 'trapezoid', got {config.kalman.integration!r}")
     if config.stream.mode not in ("lossless", "live"):
         raise ConfigError(f"stream.mode must be 'lossless' or 'live', got {config.stream.mode!r}")
     if config.stream.rate < 0:
         raise ConfigError(f"stream.rate must be >= 0, got {config.stream.rate}")
+    if config.stream.peer_timeout_s < 0 or config.stream.fsync_seconds < 0:
+        raise ConfigError("stream.peer_timeout_s and stream.fsync_seconds must be >= 0")
+    if config.stream.mcap_compression not in ("zstd", "lz4", "none"):
+        raise ConfigError(f"stream.mcap_compression must be 'zstd', 'lz4' or 'none', got {config.stream.mcap_compression!r}")

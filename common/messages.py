@@ -17,6 +17,7 @@ message and carry on.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -25,7 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 #: bumped whenever a field changes meaning, is added or removed
-SCHEMA_VERSION = 1
+#: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
+#: version 4 ``OdomRadar.rotation_source``)
+SCHEMA_VERSION = 4
+#: the oldest version this build still reads: version 2 only added fields
+#: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
+#: and gets as their defaults, so run logs written before still read back
+OLDEST_READABLE_VERSION = 1
 
 #: the service whose end-of-stream marker ends a run (the last in the chain
 #: replay -> radar_odometry -> fusion); the logger finishes its file on it
@@ -63,9 +70,13 @@ class Keys:
         return f"{self.root}/alive/{service}"
 
 
-def _array(dtype: str, ndim: int) -> Any:
-    """Field marker: a numpy array of this dtype and number of dimensions."""
-    return field(metadata={"dtype": np.dtype(dtype), "ndim": ndim})
+def _array(dtype: str, ndim: int, *, since: int = 1) -> Any:
+    """Field marker: a numpy array of this dtype and number of dimensions; ``since``
+    > 1 marks a field added in that version, empty when an older message lacks it."""
+    metadata = {"dtype": np.dtype(dtype), "ndim": ndim, "since": since}
+    if since == 1:
+        return field(metadata=metadata)
+    return field(default_factory=lambda: np.zeros((0,) * ndim, dtype), metadata=metadata)
 
 
 @dataclass(frozen=True)
@@ -74,6 +85,10 @@ class Message:
     time (float seconds, UNIX epoch) or, for service messages, the wall clock."""
 
     SCHEMA: ClassVar[str] = ""
+    #: every float (scalar or array) must be finite: the message feeds the
+    #: filter or the odometry, where one NaN would poison every later state
+    #: (the fusion's own outputs may carry NaN: a diverged filter is evidence)
+    FINITE: ClassVar[bool] = False
     seq: int
     t: float
 
@@ -87,6 +102,7 @@ class Init(Message):
     what the consumers need before the first scan."""
 
     SCHEMA: ClassVar[str] = "fdrio.Init"
+    FINITE: ClassVar[bool] = True
     x: float
     y: float
     yaw: float
@@ -108,6 +124,7 @@ class Scan(Message):
     """
 
     SCHEMA: ClassVar[str] = "fdrio.RadarScan"
+    FINITE: ClassVar[bool] = True
     #: ordering key of the merged event stream (ScanEvent.time)
     time: float
     #: number of IMU events before this scan in the merged stream
@@ -136,6 +153,7 @@ class Imu(Message):
     """One IMU sample in the body frame (FLU, yaw CCW)."""
 
     SCHEMA: ClassVar[str] = "fdrio.Imu"
+    FINITE: ClassVar[bool] = True
     wz: float
     ax: float
     ay: float
@@ -153,6 +171,7 @@ class OdomRadar(Message):
     """
 
     SCHEMA: ClassVar[str] = "fdrio.OdomRadar"
+    FINITE: ClassVar[bool] = True
     kind: str
     imu_before: int
     t_prev: float = 0.0
@@ -168,10 +187,15 @@ class OdomRadar(Message):
     #: seconds from the scan's arrival at the service to this output
     latency: float = 0.0
     error: str = ""
+    #: "radar" (the radar measured the rotation) or "gyro" (the pair was
+    #: turned by the gyro's turn: ``wz`` is not a radar measurement)
+    rotation_source: str = field(default="radar", metadata={"since": 4})
 
     def check(self) -> None:
         if self.kind not in ("measurement", "none"):
             raise MessageError(f"{self.SCHEMA}: kind must be 'measurement' or 'none', got {self.kind!r}")
+        if self.rotation_source not in ("radar", "gyro"):
+            raise MessageError(f"{self.SCHEMA}: rotation_source must be 'radar' or 'gyro', got {self.rotation_source!r}")
 
 
 @dataclass(frozen=True)
@@ -182,10 +206,23 @@ class State(Message):
     state: NDArray[np.float64] = _array("float64", 1)
     #: "imu" or "radar": the event that produced it
     source: str = ""
+    #: 5x5 covariance of ``state``; empty (0x0) where no filter runs (radar only) or
+    #: in a version-1 message (the ROS 2 Odometry's twist covariance comes from it)
+    covariance: NDArray[np.float64] = _array("float64", 2, since=2)
+    #: the gyro bias the filter removes (estimated, or the configured one)
+    gyro_bias: float = field(default=0.0, metadata={"since": 2})
+    #: sequence numbers of the last IMU sample and radar output fused (-1:
+    #: none yet) and the time of that radar output: where a restarted fusion
+    #: resumes, and how it counts what it lost meanwhile
+    imu_seq: int = field(default=-1, metadata={"since": 3})
+    radar_seq: int = field(default=-1, metadata={"since": 3})
+    radar_t: float = field(default=0.0, metadata={"since": 3})
 
     def check(self) -> None:
         if self.state.shape != (5,):
             raise MessageError(f"{self.SCHEMA}: state must have shape (5,), got {self.state.shape}")
+        if self.covariance.shape not in ((5, 5), (0, 0)):
+            raise MessageError(f"{self.SCHEMA}: covariance must have shape (5, 5) or (0, 0), got {self.covariance.shape}")
 
 
 @dataclass(frozen=True)
@@ -227,6 +264,16 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
 }
 
 
+
+def _key_types() -> dict[str, type[Message]]:
+    keys = Keys("any")
+    by_key = {
+        keys.scan: Scan, keys.imu: Imu, keys.odom_radar: OdomRadar, keys.state: State, keys.pose: Pose,
+        keys.init: Init, keys.eos: Eos, keys.status("any"): Status,
+    }
+    return {_suffix(key): cls for key, cls in by_key.items()}
+
+
 def is_final_eos(message: Message) -> bool:
     """True for the marker after which a run has produced everything."""
     return isinstance(message, Eos) and message.source == FINAL_EOS_SOURCE
@@ -254,7 +301,7 @@ def encode(message: Message) -> bytes:
     return msgpack.packb(payload, use_bin_type=True)
 
 
-def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int) -> NDArray[Any]:
+def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int, finite: bool) -> NDArray[Any]:
     if not isinstance(raw, dict) or set(raw) != {"dtype", "shape", "data"}:
         raise MessageError(f"{schema}.{name}: expected an array map with dtype, shape and data")
     try:
@@ -267,13 +314,19 @@ def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int) 
     if not isinstance(shape, list) or len(shape) != ndim or not all(isinstance(s, int) and s >= 0 for s in shape):
         raise MessageError(f"{schema}.{name}: shape {shape!r} is not a {ndim}-d shape")
     data = raw["data"]
-    if not isinstance(data, bytes) or len(data) != got.itemsize * int(np.prod(shape)):
+    # math.prod of Python ints: np.prod would wrap a huge shape round to a small size
+    if not isinstance(data, bytes) or len(data) != got.itemsize * math.prod(shape):
         raise MessageError(f"{schema}.{name}: {len(data) if isinstance(data, bytes) else 'no'} data bytes for shape {shape} of {got}")
-    return np.frombuffer(data, dtype=got).reshape(shape).astype(dtype, copy=False)
+    array = np.frombuffer(data, dtype=got).reshape(shape).astype(dtype, copy=False)
+    if finite and array.dtype.kind == "f" and not np.isfinite(array).all():
+        raise MessageError(f"{schema}.{name}: non-finite values")
+    return array
 
 
-def _check_scalar(schema: str, name: str, value: Any, kind: Any) -> Any:
+def _check_scalar(schema: str, name: str, value: Any, kind: Any, finite: bool) -> Any:
     if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if finite and not math.isfinite(value):
+            raise MessageError(f"{schema}.{name}: {value!r} is not a finite number")
         return float(value)
     if kind is int and isinstance(value, int) and not isinstance(value, bool):
         return value
@@ -291,8 +344,22 @@ def _check_scalar(schema: str, name: str, value: Any, kind: Any) -> Any:
 _SCALAR_TYPES = {"float": float, "int": int, "bool": bool, "str": str, "dict[str, int]": dict[str, int]}
 
 
-def decode(payload: bytes) -> Message:
-    """Parse and validate one payload; :class:`MessageError` says what is wrong."""
+def _suffix(key: str) -> str:
+    """The part of ``fdrio/<vehicle>/...`` after the vehicle (status keys: ``status``)."""
+    parts = key.split("/", 2)
+    suffix = parts[2] if len(parts) == 3 else ""
+    return "status" if suffix.startswith("status/") else suffix
+
+
+#: the message type each key of a namespace carries, by the part after ``fdrio/<vehicle>/``
+KEY_TYPES = _key_types()
+
+
+def decode(payload: bytes, key: str | None = None) -> Message:
+    """Parse and validate one payload; :class:`MessageError` says what is wrong.
+
+    ``key``: the key it arrived on; a message of another type than the key
+    carries (an end of stream on the IMU key, say) is rejected too."""
     try:
         raw = msgpack.unpackb(payload, raw=False)
     except Exception as err:  # msgpack raises several unrelated types
@@ -303,8 +370,11 @@ def decode(payload: bytes) -> Message:
     cls = MESSAGE_TYPES.get(schema) if isinstance(schema, str) else None
     if cls is None:
         raise MessageError(f"unknown schema {schema!r}")
-    if raw.get("version") != SCHEMA_VERSION:
-        raise MessageError(f"{schema}: version {raw.get('version')!r}, this build reads version {SCHEMA_VERSION}")
+    version = raw.get("version")
+    if isinstance(version, bool) or not (isinstance(version, int) and OLDEST_READABLE_VERSION <= version <= SCHEMA_VERSION):
+        raise MessageError(
+            f"{schema}: version {version!r}, this build reads versions {OLDEST_READABLE_VERSION} to {SCHEMA_VERSION}"
+        )
     names = {f.name for f in dataclasses.fields(cls)}
     extra = set(raw) - names - {"schema", "version"}
     if extra:
@@ -312,11 +382,17 @@ def decode(payload: bytes) -> Message:
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         if f.name not in raw:
+            if f.metadata.get("since", 1) > version:
+                continue  # added after the sender's version: the default
             raise MessageError(f"{schema}: missing field '{f.name}'")
         if "dtype" in f.metadata:
-            values[f.name] = _unpack_array(schema, f.name, raw[f.name], f.metadata["dtype"], f.metadata["ndim"])
+            values[f.name] = _unpack_array(schema, f.name, raw[f.name], f.metadata["dtype"], f.metadata["ndim"], cls.FINITE)
         else:
-            values[f.name] = _check_scalar(schema, f.name, raw[f.name], _SCALAR_TYPES[str(f.type)])
+            values[f.name] = _check_scalar(schema, f.name, raw[f.name], _SCALAR_TYPES[str(f.type)], cls.FINITE)
+    if values["seq"] < 0:
+        raise MessageError(f"{schema}: negative sequence number {values['seq']}")
     message = cls(**values)
     message.check()
+    if key is not None and not isinstance(message, KEY_TYPES.get(_suffix(key), Message)):
+        raise MessageError(f"{schema}: not a message for key {key!r}")
     return message

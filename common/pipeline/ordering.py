@@ -76,7 +76,9 @@ def measurement_from(message: OdomRadar) -> RadarMeasurement | None:
     """The RadarMeasurement an ``odom/radar`` message carries (None for "none")."""
     if message.kind == "none":
         return None
-    registration = Registration(message.dx, message.dy, message.dyaw, message.registration_quality)
+    registration = Registration(
+        message.dx, message.dy, message.dyaw, message.registration_quality, rotation_source=message.rotation_source
+    )
     return RadarMeasurement(
         t=message.t, t_prev=message.t_prev, vx=message.vx, vy=message.vy, wz=message.wz,
         quality=message.quality, registration=registration, accepted=message.accepted,

@@ -42,7 +42,9 @@ class PreparedScan:
     source: str
     image: NDArray[np.float32]  # cartesian power image (no window)
     spectrum: NDArray[np.complex64]  # rfft2 of the windowed image
-    signature: NDArray[np.complex64]  # rotation signature (see RotationEstimator)
+    #: rotation signature (see RotationEstimator); None when the scan was
+    #: prepared for gyro-prior pairs only (made on demand if a pair needs it)
+    signature: NDArray[np.complex64] | None
     #: downsampled image and its windowed spectrum for the coarse angle
     #: search (None when that search runs on the full images)
     search_image: NDArray[np.float32] | None = None
@@ -66,6 +68,9 @@ class Registration:
     dyaw: float  # radians, counter-clockwise positive
     quality: float
     rotation_quality: float = 0.0
+    #: where ``dyaw`` came from: "radar" (measured from the images) or
+    #: "gyro" (the IMU's turn, the rotation prior; the radar did not measure it)
+    rotation_source: str = "radar"
 
 
 @dataclass(frozen=True)
@@ -80,6 +85,12 @@ class RadarMeasurement:
     quality: float
     registration: Registration
     accepted: bool  # False when min_quality rejects it: the filter skips it
+
+    @property
+    def yaw_measured(self) -> bool:
+        """Whether ``wz`` is the radar's own measurement (False: it is the
+        gyro's turn, which the filter must not count twice)."""
+        return self.registration.rotation_source == "radar"
 
 
 def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
@@ -152,26 +163,41 @@ class RadarFrontEnd:
         """The scan's cartesian image (no window)."""
         return self._to_cartesian(scan)
 
-    def prepare(self, scan: RadarScan) -> PreparedScan:
-        """Per-scan work: cartesian image, its windowed FFT, rotation signature
-        (and the sweep timing, which motion compensation needs)."""
+    def prepare(self, scan: RadarScan, rotation: bool = True) -> PreparedScan:
+        """Per-scan work: cartesian image, its windowed FFT, and (unless
+        ``rotation`` is False: every pair of the scan has a gyro prior) what
+        the radar's own rotation step needs; plus the sweep timing, which
+        motion compensation needs."""
         timing = SweepTiming.of_scan(scan) if self.config.motion_compensation else None
-        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source, timing)
+        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source, timing, rotation)
 
     def prepare_image(
-        self, image: NDArray[np.float32], timestamp: float, end_time: float, source: str = "", timing: SweepTiming | None = None
+        self,
+        image: NDArray[np.float32],
+        timestamp: float,
+        end_time: float,
+        source: str = "",
+        timing: SweepTiming | None = None,
+        rotation: bool = True,
     ) -> PreparedScan:
         """As :meth:`prepare` for a ready cartesian image (synthetic tests,
         plots, de-skewed images)."""
         if image.shape != (self.config.image_size, self.config.image_size):
             raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
         image = np.ascontiguousarray(image, dtype=np.float32)
-        spectrum = self._translation.spectrum(image)
-        signature = self._rotation.signature(spectrum)
+        prepared = PreparedScan(timestamp, end_time, source, image, self._translation.spectrum(image), None, timing=timing)
+        return self._with_rotation_parts(prepared) if rotation else prepared
+
+    def _with_rotation_parts(self, prepared: PreparedScan) -> PreparedScan:
+        """``prepared`` with the rotation signature and the downsampled search
+        images (when configured) that the radar's rotation step needs."""
+        if prepared.signature is not None:
+            return prepared
+        signature = self._rotation.signature(prepared.spectrum)
         if self._search is None:
-            return PreparedScan(timestamp, end_time, source, image, spectrum, signature, timing=timing)
-        small = cv2.resize(image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
-        return PreparedScan(timestamp, end_time, source, image, spectrum, signature, small, self._search.spectrum(small), timing)
+            return dataclasses.replace(prepared, signature=signature)
+        small = cv2.resize(prepared.image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
+        return dataclasses.replace(prepared, signature=signature, search_image=small, search_spectrum=self._search.spectrum(small))
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
@@ -229,6 +255,7 @@ class RadarFrontEnd:
     def _rotation_and_peak(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float, Peak | None]:
         """(angle, Fourier-Mellin peak height, the translation peak at the angle
         when the angle search already made it, else None)."""
+        earlier, later = self._with_rotation_parts(earlier), self._with_rotation_parts(later)
         angle, quality = self._rotation.estimate(earlier.signature, later.signature)
         if self.config.rotation_refinement != "translation_peak":
             return angle, quality, None
@@ -247,13 +274,22 @@ class RadarFrontEnd:
         (:meth:`register` skips it when the angle search has made the peak.)"""
         return self._full_trial(earlier, later, angle, self.config.peak_refinement)
 
-    def register(self, earlier: PreparedScan, later: PreparedScan) -> Registration:
-        """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU)."""
-        angle, rotation_quality, peak = self._rotation_and_peak(earlier, later)
+    def register(self, earlier: PreparedScan, later: PreparedScan, turn: float | None = None) -> Registration:
+        """Sensor motion from ``earlier`` to ``later`` in the earlier frame (FLU).
+
+        ``turn``: the gyro's integrated turn over the pair (rad), or None.
+        With ``gyro_prior`` on and a turn given, the later image is turned back
+        by it and only the translation is correlated; otherwise the radar's
+        own rotation step runs."""
+        source = "radar"
+        if turn is not None and self.config.gyro_prior:
+            angle, rotation_quality, peak, source = float(turn), 0.0, None, "gyro"
+        else:
+            angle, rotation_quality, peak = self._rotation_and_peak(earlier, later)
         if peak is None:
             peak = self.translation(earlier, later, angle)
         rows, cols = peak.shift
-        return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality)
+        return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality, source)
 
 
 def measurement(earlier: PreparedScan, later: PreparedScan, registration: Registration, min_quality: float) -> RadarMeasurement:
@@ -268,13 +304,17 @@ def measurement(earlier: PreparedScan, later: PreparedScan, registration: Regist
 class RadarOdometry:
     """Keeps the previous prepared scan and turns each new one into a measurement.
 
-    With ``motion_compensation`` both scans of a pair are de-skewed at the
-    velocity of the last accepted registration (zero before the first: no
-    compensation). Why both at the same velocity, which costs two de-skews per
-    pair instead of reusing the earlier scan's: a scan de-skewed at another
-    velocity than its partner differs from it by a shear that the angle search
-    reads as a turn (a 20 m/s difference gave almost a degree in the synthetic
-    test), so the pair's compensation must match even when the speed changes.
+    Every pair is registered from its two scans (and the gyro's turn) alone,
+    with no memory of earlier pairs, so pairs can be registered in any order
+    and in parallel (``fdrio.pipeline.registration``) with the same result.
+
+    With ``motion_compensation`` a pair is registered twice: first as it is,
+    then with both scans de-skewed at the velocity that first registration
+    found. Why both at the same velocity: a scan de-skewed at another velocity
+    than its partner differs from it by a shear that the angle search reads as
+    a turn (a 20 m/s difference gave almost a degree in the synthetic test).
+    Why the pair's own velocity rather than the previous pair's: it keeps the
+    pair independent of the others.
     """
 
     def __init__(self, config: RadarConfig, resolution: float) -> None:
@@ -282,24 +322,34 @@ class RadarOdometry:
         self.front_end = RadarFrontEnd(config, resolution)
         self._previous: PreparedScan | None = None
         self._deskewer = Deskewer(config.image_size, resolution, config.turn_interpolation) if config.motion_compensation else None
-        self._velocity: Velocity = (0.0, 0.0, 0.0)
 
-    def _deskewed(self, prepared: PreparedScan) -> PreparedScan:
-        """``prepared`` re-prepared from its image de-skewed at the current velocity."""
-        if self._deskewer is None or self._velocity == (0.0, 0.0, 0.0):
-            return prepared
+    @property
+    def previous(self) -> PreparedScan | None:
+        """The scan the next one is registered against."""
+        return self._previous
+
+    def _deskewed(self, prepared: PreparedScan, velocity: Velocity) -> PreparedScan:
+        """``prepared`` re-prepared from its image de-skewed at ``velocity``."""
+        assert self._deskewer is not None
         if prepared.timing is None:
             raise ValueError(f"{prepared.source}: motion compensation needs the sweep timing (prepare with motion_compensation on)")
-        image = self._deskewer(prepared.image, prepared.timing, self._velocity)
-        return self.front_end.prepare_image(image, prepared.timestamp, prepared.end_time, prepared.source, prepared.timing)
+        image = self._deskewer(prepared.image, prepared.timing, velocity)
+        rotation = prepared.signature is not None
+        return self.front_end.prepare_image(image, prepared.timestamp, prepared.end_time, prepared.source, prepared.timing, rotation)
 
-    def push(self, prepared: PreparedScan) -> RadarMeasurement | None:
+    def register(self, earlier: PreparedScan, later: PreparedScan, turn: float | None = None) -> RadarMeasurement:
+        """The measurement of one pair (``turn``: the gyro's, or None)."""
+        registration = self.front_end.register(earlier, later, turn)
+        result = measurement(earlier, later, registration, self.config.min_quality)
+        if self._deskewer is None or not result.accepted:
+            return result
+        velocity = (result.vx, result.vy, result.wz)
+        registration = self.front_end.register(self._deskewed(earlier, velocity), self._deskewed(later, velocity), turn)
+        return measurement(earlier, later, registration, self.config.min_quality)
+
+    def push(self, prepared: PreparedScan, turn: float | None = None) -> RadarMeasurement | None:
         """Register against the previous scan; ``None`` for the first one."""
         previous, self._previous = self._previous, prepared
         if previous is None:
             return None
-        registration = self.front_end.register(self._deskewed(previous), self._deskewed(prepared))
-        result = measurement(previous, prepared, registration, self.config.min_quality)
-        if result.accepted and self._deskewer is not None:
-            self._velocity = (result.vx, result.vy, result.wz)
-        return result
+        return self.register(previous, prepared, turn)
