@@ -7,6 +7,8 @@ appear only at the file-format edge (KITTI, Boreas benchmark).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,11 +43,14 @@ def se3_from_se2(x: float, y: float, yaw: float) -> FloatArray:
 
 
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Pose a followed by the relative motion b (both (x, y, yaw)): a * b."""
+    """Pose a followed by the relative motion b (both (x, y, yaw)): a * b.
+    Scalar ``math`` on purpose: the integrator calls this at every IMU
+    sample, where numpy's per-call overhead is most of the cost."""
     ax, ay, ayaw = a
     bx, by, byaw = b
-    c, s = np.cos(ayaw), np.sin(ayaw)
-    return (ax + c * bx - s * by, ay + s * bx + c * by, float(wrap_angle(ayaw + byaw)))
+    c, s = math.cos(ayaw), math.sin(ayaw)
+    yaw = (ayaw + byaw + math.pi) % (2.0 * math.pi) - math.pi
+    return (ax + c * bx - s * by, ay + s * bx + c * by, yaw)
 
 
 def relative(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -66,7 +71,7 @@ def integrate_body_velocity(
     if abs(theta) < 1e-9:
         a, b = 1.0 - theta * theta / 6.0, theta / 2.0
     else:
-        a, b = np.sin(theta) / theta, (1.0 - np.cos(theta)) / theta
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta
     dx = (a * vx - b * vy) * dt
     dy = (b * vx + a * vy) * dt
     return compose(pose, (dx, dy, theta))

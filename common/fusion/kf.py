@@ -112,6 +112,11 @@ class FusionFilter:
         self._time = t0
         self._quality_sum = 0.0
         self._quality_count = 0
+        #: the last radar measurement said "standing still" (stationary_hold)
+        self._stationary = False
+        self._q_cache: tuple[float, FloatArray] | None = None
+        self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
+        self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
 
     # -- public API -----------------------------------------------------
     @property
@@ -136,19 +141,69 @@ class FusionFilter:
             return float(self._kf.x[BIAS, 0])
         return self._config.gyro_bias
 
+    @property
+    def stationary(self) -> bool:
+        """Whether the zero-rate update is being held (see ``stationary_hold``)."""
+        return self._stationary
+
+    def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None) -> None:
+        """Continue from an estimate published earlier (a restarted fusion
+        service): the five published states, and their 5x5 covariance when
+        given, at time ``t``. Any further state (the gyro bias) keeps its
+        initial value and variance."""
+        self._kf.x[:5, 0] = np.asarray(state, dtype=np.float64)
+        if covariance is not None:
+            self._kf.P[:5, :5] = np.asarray(covariance, dtype=np.float64)
+        self._time = float(t)
+
     def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:
-        """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame)."""
+        """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame);
+        while the vehicle stands still (``stationary_hold``) the zero yaw rate
+        is measured with it."""
         self._predict_to(t)
         gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
-        self._kf.update(np.array([[gyro], [ax], [ay]]), R=self._r_imu, H=self._h_imu)
+        if self._stationary:
+            self._kf.update(np.array([[gyro], [ax], [ay], [0.0]]), R=self._r_imu_still, H=self._h_imu_still)
+        else:
+            self._kf.update(np.array([[gyro], [ax], [ay]]), R=self._r_imu, H=self._h_imu)
 
-    def process_radar(self, t: float, vx: float, vy: float, wz: float, quality: float) -> None:
+    def process_radar(
+        self, t: float, vx: float, vy: float, wz: float, quality: float, *, yaw_measured: bool = True, pair_dt: float = 0.0
+    ) -> None:
         """Fuse one radar odometry velocity; ``quality`` is the correlation
-        peak figure, used only with ``adaptive_radar_noise``."""
+        peak figure, used only with ``adaptive_radar_noise``.
+
+        ``yaw_measured`` False: ``wz`` is the gyro's turn (the registration's
+        rotation prior), not a radar measurement, so only (vx, vy) are fused.
+        ``pair_dt``: the time between the pair's scans, for
+        ``radar_mean_velocity`` (the velocity is the mean over that interval).
+        """
         self._predict_to(t)
-        self._kf.update(np.array([[vx], [vy], [wz]]), R=self._radar_noise(quality), H=self._h_radar)
-        if np.hypot(vx, vy) < self._config.stationary_speed:
+        rows = [VX, VY, WZ] if yaw_measured else [VX, VY]
+        z = np.array([[vx], [vy], [wz]])[: len(rows)]
+        h = self._h_radar[: len(rows)].copy()
+        if self._config.radar_mean_velocity and pair_dt > 0.0:
+            z[:2] = _turned(z[:2], -0.5 * wz * pair_dt)
+            h[:2] = self._mean_velocity_rows(0.5 * pair_dt)
+        r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
+        self._kf.update(z, R=r, H=h)
+        still = bool(np.hypot(vx, vy) < self._config.stationary_speed)
+        self._stationary = still and self._config.stationary_hold
+        if still:
             self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)
+
+    def _mean_velocity_rows(self, half: float) -> FloatArray:
+        """``H`` of the velocity ``half`` seconds before the filter time:
+        ``v - half * dv/dt``, with ``dv/dt = a`` (plus ``-w x v`` in the
+        rotating frame, linearised at the current yaw rate)."""
+        h = np.zeros((2, self._kf.dim_x))
+        h[0, VX] = h[1, VY] = 1.0
+        h[0, AX] = h[1, AY] = -half
+        if self._config.rotating_frame:
+            wz = float(self._kf.x[WZ, 0])
+            h[0, VY] = -half * wz
+            h[1, VX] = half * wz
+        return h
 
     # -- model ----------------------------------------------------------
     def transition(self, dt: float) -> FloatArray:
@@ -162,7 +217,11 @@ class FusionFilter:
         return f
 
     def process_covariance(self, dt: float) -> FloatArray:
-        """Exact discrete process noise of the white-noise model over ``dt``."""
+        """Exact discrete process noise of the white-noise model over ``dt``
+        (the last one is kept: IMU samples come at one fixed spacing, and
+        this runs at every sample)."""
+        if self._q_cache is not None and self._q_cache[0] == dt:
+            return self._q_cache[1]
         q = np.zeros((self._kf.dim_x, self._kf.dim_x))
         qv = self._q[[VX, VY, WZ]]
         qa = self._q[[AX, AY]]
@@ -173,6 +232,7 @@ class FusionFilter:
             q[a, a] = qa_i * dt
         if self._estimate_bias:
             q[BIAS, BIAS] = self._config.gyro_bias_noise * dt
+        self._q_cache = (dt, q)
         return q
 
     def _predict_to(self, t: float) -> None:
@@ -199,6 +259,13 @@ class FusionFilter:
             self._quality_sum += quality
             self._quality_count += 1
         return self._r_radar * scale
+
+
+def _turned(v: FloatArray, angle: float) -> FloatArray:
+    """A 2-vector (column) turned counter-clockwise by ``angle``: the pair's
+    chord, measured in the earlier scan's frame, in the mid-pair frame."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c * v[0, 0] - s * v[1, 0]], [s * v[0, 0] + c * v[1, 0]]])
 
 
 def quality_noise_scale(quality: float, typical: float) -> float:

@@ -35,48 +35,101 @@ class FusedState:
 class Fusion:
     """Kalman filter + SE(2) integrator, driven one event at a time.
 
-    Between events the pose is integrated with the velocity the filter held
-    after the previous event (zero-order hold), then the new measurement is
-    applied. With ``kalman.enabled = False`` the IMU is ignored and the raw
-    radar registrations are chained (the paper's "Radar Only" ablation).
+    Each event first lets the filter use its measurement, then integrates
+    the pose from the previous event to this one with the filter's velocity:
+    with ``kalman.integration = "hold"`` the velocity after the previous event
+    over the whole interval (zero-order hold), with ``"trapezoid"`` the mean
+    of the velocities after the previous and after this event. Both runners
+    (``fdrio run`` and the fusion service) call these methods in the same
+    order, so they integrate the same poses.
+
+    An interval with no IMU sample in it (radar-only input, or the IMU
+    dropped out) is integrated with the velocity after the radar update that
+    ends it, whatever the integration mode: the radar measured exactly that
+    interval, and holding the previous velocity would lag a whole scan.
+
+    With ``kalman.enabled = False`` the IMU is ignored and the raw radar
+    registrations are chained (the paper's "Radar Only" ablation).
     """
 
-    def __init__(self, config: FdrioConfig, t0: float, pose0: Pose) -> None:
+    def __init__(self, config: FdrioConfig, t0: float, pose0: Pose, *, history: bool = True) -> None:
         self._config = config.kalman
         self._filter = FusionFilter(config.kalman, t0) if config.kalman.enabled else None
         self._integrator = TrajectoryIntegrator(t0, pose0)
+        #: keep every pose (``fdrio run``); False: only the last one, so a
+        #: service that runs for hours keeps its memory flat
+        self._history = history
         self._velocity = np.zeros(3)
+        self._imu_since_radar = False
         self._scan_t: list[float] = []
         self._scan_poses: list[Pose] = []
+
+    def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None) -> None:
+        """Go on from an estimate published earlier (a restarted fusion
+        service): the pose and the five filter states at time ``t``, and their
+        covariance when given; whatever else the filter holds starts afresh."""
+        self._integrator = TrajectoryIntegrator(t, pose)
+        if self._filter is not None:
+            self._filter.resume(t, state, covariance)
+        else:
+            self._velocity = np.array(state[:3], dtype=np.float64)
+
+    def _forget(self) -> None:
+        """Without history, restart the integrator at its last pose."""
+        if not self._history:
+            self._integrator = TrajectoryIntegrator(self._integrator.time, self._integrator.pose)
+
+    @property
+    def filter(self) -> FusionFilter | None:
+        """The Kalman filter (None for the radar-only chain)."""
+        return self._filter
 
     def _state(self) -> NDArray[np.float64]:
         if self._filter is not None:
             return np.array(self._filter.state, dtype=np.float64)
         return np.concatenate([self._velocity, np.zeros(2)])
 
+    def _advance(self, t: float, before: NDArray[np.float64], after: NDArray[np.float64]) -> Pose:
+        """Integrate from the last event to ``t`` with the velocities after the
+        previous event (``before``) and after this one (``after``)."""
+        velocity = 0.5 * (before + after) if self._config.integration == "trapezoid" else before
+        return self._integrator.advance(t, *map(float, velocity))
+
     def on_imu(self, event: ImuEvent) -> FusedState | None:
         """Apply one IMU sample; ``None`` when the IMU is not fused."""
         if self._filter is None or not self._config.use_imu:
             return None
-        vx, vy, wz = self._filter.state[:3]
-        pose = self._integrator.advance(event.t, float(vx), float(vy), float(wz))
+        before = self._filter.state[:3]
         self._filter.process_imu(event.t, event.wz, event.ax, event.ay)
+        pose = self._advance(event.t, before, self._filter.state[:3])
+        self._imu_since_radar = True
+        self._forget()
         return FusedState(event.t, self._state(), pose, "imu")
 
     def on_radar(self, t: float, measurement: RadarMeasurement | None) -> FusedState:
         """Apply the radar output of the scan stamped ``t`` (``None`` for the
         first scan, or one that could not be decoded or registered)."""
+        usable = measurement is not None and measurement.accepted
         if self._filter is None:
-            if measurement is not None and measurement.accepted:
+            if usable:
                 self._velocity = np.array([measurement.vx, measurement.vy, measurement.wz])
             pose = self._integrator.advance(t, *map(float, self._velocity))
         else:
-            vx, vy, wz = self._filter.state[:3]
-            pose = self._integrator.advance(t, float(vx), float(vy), float(wz))
-            if measurement is not None and measurement.accepted and self._config.use_radar:
-                self._filter.process_radar(t, measurement.vx, measurement.vy, measurement.wz, measurement.quality)
-        self._scan_t.append(t)
-        self._scan_poses.append(pose)
+            before = self._filter.state[:3]
+            if usable and self._config.use_radar:
+                self._filter.process_radar(
+                    t, measurement.vx, measurement.vy, measurement.wz, measurement.quality,
+                    yaw_measured=measurement.yaw_measured, pair_dt=measurement.t - measurement.t_prev,
+                )
+            after = self._filter.state[:3]
+            # no IMU sample since the last scan: the interval is the one the
+            # radar just measured, so its posterior velocity covers it
+            pose = self._advance(t, after if usable and not self._imu_since_radar else before, after)
+        self._imu_since_radar = False
+        if self._history:
+            self._scan_t.append(t)
+            self._scan_poses.append(pose)
+        self._forget()
         return FusedState(t, self._state(), pose, "radar")
 
     def trajectory(self) -> PoseSeries:
