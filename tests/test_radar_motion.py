@@ -135,17 +135,16 @@ def test_zero_velocity_leaves_the_image_unchanged():
 
 def test_compensation_removes_the_yaw_bias_of_the_distorted_sweeps():
     """Uncompensated, every pair turns too far by ~0.1 degree (the left and
-    right sides' time offsets read as a turn); compensated, the first pair
-    (no velocity known yet) is unchanged and the later ones are as accurate as
-    undistorted sweeps are."""
+    right sides' time offsets read as a turn); compensated (each pair
+    de-skewed at the velocity its own first registration found), every pair,
+    the first included, is as accurate as undistorted sweeps are."""
     plain = yaw_errors_deg(CONFIG)
     compensated = yaw_errors_deg(dataclasses.replace(CONFIG, motion_compensation=True))
     front_end = RadarFrontEnd(CONFIG, RES)
     snapshot = front_end.register(front_end.prepare(render(0.0, False)), front_end.prepare(render(PERIOD, False)))
     undistorted = abs(np.degrees(snapshot.dyaw - YAW_RATE * PERIOD))
     assert min(plain) > 0.08
-    assert compensated[0] == pytest.approx(plain[0], abs=1e-9)
-    assert max(abs(e) for e in compensated[1:]) < max(0.03, 2.0 * undistorted)
+    assert max(abs(e) for e in compensated) < max(0.03, 2.0 * undistorted)
 
 
 def test_compensation_needs_the_timing():

@@ -1,19 +1,16 @@
-"""``fdrio run`` in one process: the same objects, in the same order, as the services.
+"""``fdrio run``: the same objects, in the same order, as the services.
 
-Scans are decoded and transformed (polar -> cartesian, FFTs) in a pool of
-worker processes ahead of the filter, because loading is the largest part of
-the per-scan cost (paper, Section IV-D); registration and fusion stay in this
-process, in event order.
+Scans are decoded, transformed and registered in worker processes, runs of
+scans at a time (:mod:`fdrio.pipeline.registration`): loading is the largest
+part of the per-scan cost (paper, Section IV-D) and the pairs are independent
+until the filter. The fusion stays in this process, in event order.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from tqdm import tqdm
 
@@ -21,10 +18,12 @@ from ..config import FdrioConfig
 from ..datasets.base import DatasetError, InputReport, PoseSeries, SequenceReader
 from ..datasets.constants import RadarGeometry
 from ..datasets import constants
+from ..fusion.gyro import GyroIntegral
 from ..geometry import interpolate_poses
-from ..radar.odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, RadarOdometry
+from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
-from .events import ImuEvent, ScanEvent, sensor_events
+from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
+from .registration import register_sequence
 
 _DEFAULT_GEOMETRY: dict[str, RadarGeometry] = {
     "boreas": constants.BOREAS_OLD,
@@ -84,41 +83,13 @@ class RunResult:
         return self.n_scans / self.times.wall if self.times.wall > 0 else 0.0
 
 
-# --- worker side: one reader and one front end per process -----------------
-_worker: tuple[SequenceReader, RadarFrontEnd] | None = None
-
-
-def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float) -> None:
-    global _worker
-    _worker = (reader, RadarFrontEnd(config.radar, resolution))
-
-
-def _load_and_prepare(path: Path) -> tuple[PreparedScan | None, str, float]:
-    """Decode and transform one scan; errors come back as text, not exceptions,
-    so one bad file never stops the pool."""
-    assert _worker is not None
-    reader, front_end = _worker
-    start = time.perf_counter()
-    try:
-        prepared = front_end.prepare(reader.read_scan(path))
-    except DatasetError as err:
-        return None, str(err), time.perf_counter() - start
-    return prepared, "", time.perf_counter() - start
-
-
-def _submit_ahead(pool: ProcessPoolExecutor | None, paths: list[Path], depth: int):
-    """Yield the prepared scans in order, keeping ``depth`` of them in flight."""
-    if pool is None:
-        for path in paths:
-            yield _load_and_prepare(path)
-        return
-    pending: list[Future] = []
-    for path in paths:
-        pending.append(pool.submit(_load_and_prepare, path))
-        if len(pending) > depth:
-            yield pending.pop(0).result()
-    for future in pending:
-        yield future.result()
+def gyro_integral(reader: SequenceReader, config: FdrioConfig, scan_events: list[ScanEvent]) -> GyroIntegral | None:
+    """The gyro's integral over the radar span, when pairs take their
+    rotation from it (``radar.gyro_prior``) and the sequence has an IMU."""
+    if not config.radar.gyro_prior:
+        return None
+    imu = clipped_imu(reader, config, scan_events[0].time, scan_events[-1].time)
+    return GyroIntegral.of(imu.t, imu.wz) if imu is not None and len(imu) else None
 
 
 def run_offline(
@@ -131,9 +102,11 @@ def run_offline(
 ) -> RunResult:
     """Run the whole method on one sequence.
 
-    ``workers`` scan-preparation processes (default: the CPU count; 1 runs
-    everything in this process). ``keep_pair`` keeps the prepared scans of the
-    pair ending at that scan index, for the registration figure.
+    The scans are registered in ``workers`` processes (default: the CPU
+    count; 1 registers in this process), which hand back only measurements
+    (see :mod:`fdrio.pipeline.registration`); this process fuses them with the
+    IMU in event order. ``keep_pair`` keeps the prepared scans of the pair
+    ending at that scan index, for the registration figure.
     """
     started = time.perf_counter()
     resolution = cart_resolution(config, reader.format_name)
@@ -147,21 +120,10 @@ def run_offline(
     times = StageTimes()
     measurements: list[RadarMeasurement] = []
     radar_outputs: list[tuple[float, RadarMeasurement | None]] = []
-    n_workers = workers or os.cpu_count() or 1
-    pool = None
-    if n_workers > 1:
-        pool = ProcessPoolExecutor(
-            n_workers,
-            mp_context=multiprocessing.get_context("fork"),
-            initializer=_init_worker,
-            initargs=(reader, config, resolution),
-        )
-    else:
-        _init_worker(reader, config, resolution)
-    # created after the fork, so no FFTW plan is shared with the workers
-    odometry = RadarOdometry(config.radar, resolution)
-    prepared_stream = _submit_ahead(pool, [e.path for e in scan_events], depth=2 * n_workers)
-    previous: PreparedScan | None = None
+    outcomes = register_sequence(
+        reader, config, resolution, [e.path for e in scan_events], gyro_integral(reader, config, scan_events),
+        workers=workers or os.cpu_count() or 1, keep=keep_pair,
+    )
     pair = None
     n_imu = 0
     bar = tqdm(total=len(scan_events), unit="scan", desc=reader.name, disable=not progress, leave=False)
@@ -173,29 +135,22 @@ def run_offline(
                 times.fusion += time.perf_counter() - tick
                 n_imu += 1
                 continue
-            prepared, error, seconds = next(prepared_stream)
-            times.load_and_prepare += seconds
-            measurement = None
-            if prepared is None:
-                reader.report.problem(error)
-            else:
-                tick = time.perf_counter()
-                measurement = odometry.push(prepared)
-                times.register += time.perf_counter() - tick
-                if measurement is not None:
-                    measurements.append(measurement)
-                if keep_pair is not None and event.seq == keep_pair and previous is not None:
-                    pair = (previous, prepared)
-                previous = prepared
-            radar_outputs.append((prepared.timestamp if prepared is not None else event.time, measurement))
+            outcome = next(outcomes)
+            times.load_and_prepare += outcome.load_seconds
+            times.register += outcome.register_seconds
+            if outcome.error:
+                reader.report.problem(outcome.error)
+            if outcome.measurement is not None:
+                measurements.append(outcome.measurement)
+            pair = outcome.kept_pair or pair
+            radar_outputs.append((outcome.timestamp if outcome.timestamp is not None else event.time, outcome.measurement))
             tick = time.perf_counter()
             fusion.on_radar(*radar_outputs[-1])
             times.fusion += time.perf_counter() - tick
             bar.update(1)
     finally:
         bar.close()
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+        outcomes.close()
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,

@@ -1,0 +1,163 @@
+"""Radar registration of a whole sequence, split into runs of scans for worker processes.
+
+Why runs of scans: a pair needs only its two scans and the gyro's turn
+between them (:class:`fdrio.radar.odometry.RadarOdometry` keeps no other
+state), so the pairs are independent until the filter. Each worker takes a
+contiguous run of scans, decodes and prepares each once, and registers the
+pairs inside it; the pair that straddles the seam with the previous run costs
+one scan decoded twice. Only the small measurements come back to the main
+process, which does nothing but fuse: both cores do radar work, and no image
+is ever pickled.
+
+One rule decides every pair, whoever registers it: a scan is registered
+against the newest readable scan among the ``MAX_LOOKBACK`` before it
+(unreadable scans are skipped and reported); with none there, it starts a new
+chain (no measurement, as the first scan). The serial run (one worker) is the
+same function over the same runs, so both give the same measurements.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections import deque
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+from ..config import FdrioConfig
+from ..datasets.base import DatasetError, SequenceReader
+from ..fusion.gyro import GyroIntegral
+from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
+from ..supervise import exit_with_parent
+
+#: scans per run handed to a worker: the seam's duplicate decode costs 1/RUN_LENGTH
+RUN_LENGTH = 32
+#: how far back (in selected scans) a scan looks for a readable partner
+MAX_LOOKBACK = 4
+
+
+@dataclass(frozen=True)
+class ScanOutcome:
+    """What registration made of one selected scan."""
+
+    index: int
+    #: the decoded scan's timestamp, or None when it could not be read
+    timestamp: float | None
+    #: the pair ending at this scan (None: first of a chain, or unreadable)
+    measurement: RadarMeasurement | None
+    #: why the scan could not be read ("" when it could)
+    error: str
+    #: seconds spent decoding and preparing this scan, and registering its pair
+    load_seconds: float
+    register_seconds: float
+    #: the prepared pair ending here, when this was the pair asked to be kept
+    kept_pair: tuple[PreparedScan, PreparedScan] | None = field(default=None, compare=False)
+
+
+class _Worker:
+    """A reader and a radar odometry of one process (FFTW plans are per process)."""
+
+    def __init__(self, reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
+        self.reader = reader
+        self.odometry = RadarOdometry(config.radar, resolution)
+        self.gyro = gyro
+        #: the rotation parts are made per scan only where a pair may need them
+        self.rotation = not (config.radar.gyro_prior and gyro is not None)
+
+    def prepare(self, path: Path) -> tuple[PreparedScan | None, str, float]:
+        start = time.perf_counter()
+        try:
+            prepared = self.odometry.front_end.prepare(self.reader.read_scan(path), rotation=self.rotation)
+        except DatasetError as err:
+            return None, str(err), time.perf_counter() - start
+        except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
+            return None, f"{path}: {err}", time.perf_counter() - start
+        return prepared, "", time.perf_counter() - start
+
+    def turn(self, earlier: PreparedScan, later: PreparedScan) -> float | None:
+        return self.gyro.turn(earlier.timestamp, later.timestamp) if self.gyro is not None else None
+
+    def register_run(self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
+        """Outcomes of the scans of ``run``; ``lookback`` are the scans just
+        before it (newest last), where its first scan's partner may be."""
+        partner: tuple[int, PreparedScan] | None = None
+        for index, path in reversed(lookback):
+            prepared, _, _ = self.prepare(path)
+            if prepared is not None:
+                partner = (index, prepared)
+                break
+        outcomes = []
+        for index, path in run:
+            prepared, error, load = self.prepare(path)
+            if prepared is None:
+                outcomes.append(ScanOutcome(index, None, None, error, load, 0.0))
+                continue
+            measurement, seconds, kept = None, 0.0, None
+            if partner is not None and index - partner[0] <= MAX_LOOKBACK:
+                start = time.perf_counter()
+                try:
+                    measurement = self.odometry.register(partner[1], prepared, self.turn(partner[1], prepared))
+                except ValueError as err:  # e.g. a stamp that does not come after its partner's
+                    outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start))
+                    continue
+                seconds = time.perf_counter() - start
+                kept = (partner[1], prepared) if index == keep else None
+            outcomes.append(ScanOutcome(index, prepared.timestamp, measurement, "", load, seconds, kept))
+            partner = (index, prepared)
+        return outcomes
+
+
+_worker: _Worker | None = None
+
+
+def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
+    global _worker
+    exit_with_parent()  # a worker never outlives its run, even one killed with SIGKILL
+    _worker = _Worker(reader, config, resolution, gyro)
+
+
+def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
+    assert _worker is not None, "worker not initialised"
+    return _worker.register_run(run, lookback, keep)
+
+
+def register_sequence(
+    reader: SequenceReader,
+    config: FdrioConfig,
+    resolution: float,
+    paths: list[Path],
+    gyro: GyroIntegral | None,
+    *,
+    workers: int = 1,
+    keep: int | None = None,
+) -> Iterator[ScanOutcome]:
+    """Outcomes of the selected scans ``paths`` (in order), registered in
+    ``workers`` processes (1: in this one). ``keep`` names the scan index
+    whose prepared pair is kept (the registration figure)."""
+    indexed = list(enumerate(paths))
+    runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
+    if workers <= 1:
+        worker = _Worker(reader, config, resolution, gyro)
+        for run, lookback in runs:
+            yield from worker.register_run(run, lookback, keep)
+        return
+    pool = ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, gyro)
+    )
+    try:
+        pending: deque[Future] = deque()
+        queued = iter(runs)
+        for run, lookback in queued:
+            pending.append(pool.submit(_register_run, run, lookback, keep))
+            if len(pending) >= 2 * workers:
+                break
+        while pending:
+            outcomes = pending.popleft().result()
+            for run, lookback in queued:
+                pending.append(pool.submit(_register_run, run, lookback, keep))
+                break
+            yield from outcomes
+    finally:
+        pool.shutdown(cancel_futures=True)
