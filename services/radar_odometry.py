@@ -1,78 +1,66 @@
-"""The radar odometry service: scans in, one radar measurement per scan out.
+"""The radar odometry service: scans (and the gyro) in, one radar measurement per scan out.
 
-Decoding the message and the per-scan transform (polar -> cartesian, FFTs:
-:meth:`RadarFrontEnd.prepare`) run in a pool of worker processes, so both cores
-work; the results are taken back in scan order and registered
-(:meth:`RadarOdometry.push`, stateful) in this process, exactly as
-``fdrio run`` does. Every scan gets an ``odom/radar`` message: a measurement,
+Registration runs in worker processes, each owning runs of consecutive scans
+(:class:`fdrio.pipeline.stream_registration.StreamRegistrar`): both cores do
+radar work and only the measurements come back. With the gyro prior
+(``radar.gyro_prior``) the service also listens to the IMU, and each pair is
+turned by the gyro's turn between its scans, integrated from the samples
+around it: a scan waits for the first IMU sample after it (in lossless mode
+the one numbered ``imu_before``; in live mode at most ``GYRO_WAIT_S``), then
+goes out with the samples its pair needs; without them the radar measures
+the rotation itself. Every scan gets an ``odom/radar`` message: a measurement,
 or an explicit "none" (first scan, unreadable scan), so the fusion service
 and the replay's credit window account for every sequence number.
 
 Lossless mode reads every scan in order; live mode keeps only the newest scan
-waiting (a ring of one) and counts the sequence numbers it never saw.
+waiting (a ring of one) and counts the sequence numbers it never saw. A
+restarted service recalls the run's init and its last answer from the bus.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import sys
 import threading
 import time
 from collections import deque
-from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass
 
 from fdrio.bus import Bus, BusSettings, Inbox, Latest, PeerWatch, peer_limit, stop_on_signals
-from fdrio.config import FdrioConfig, RadarConfig
-from fdrio.datasets.base import RadarScan
-from fdrio.messages import Eos, Init, MessageError, OdomRadar, Scan, decode
-from fdrio.radar.odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, RadarOdometry
-from fdrio.supervise import exit_with_parent
+from fdrio.config import FdrioConfig
+from fdrio.fusion.gyro import GyroIntegral
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode
+from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 
-# --- worker side ---------------------------------------------------------------
-_front_ends: dict[float, RadarFrontEnd] = {}
-
-
-def _prepare(payload: bytes, config: RadarConfig, resolution: float) -> tuple[tuple[int, float, int] | None, PreparedScan | None, str]:
-    """Decode one scan message and transform it; problems come back as text,
-    so one bad message never stops the pool.
-
-    Returns ((seq, time, imu_before) or None if rejected, the prepared scan or
-    None, the error)."""
-    try:
-        message = decode(payload)
-    except MessageError as err:
-        return None, None, str(err)
-    if not isinstance(message, Scan):
-        return None, None, f"expected a {Scan.SCHEMA} message, got {message.SCHEMA}"
-    header = (message.seq, message.time, message.imu_before)
-    if message.error:
-        return header, None, message.error
-    if resolution not in _front_ends:
-        _front_ends[resolution] = RadarFrontEnd(config, resolution)
-    scan = RadarScan(
-        message.t, message.azimuth_times, message.azimuths, message.power,
-        message.range_resolution, message.range_offset, message.source,
-    )
-    try:
-        return header, _front_ends[resolution].prepare(scan), ""
-    except ValueError as err:  # a well-formed message the front end cannot use (too few azimuths, ...)
-        return header, None, f"{Scan.SCHEMA} {message.seq}: {err}"
+#: live mode: longest wait (s) of a scan for the IMU sample after it
+GYRO_WAIT_S = 0.1
+#: gyro samples kept before the newest scan's partner, seconds
+GYRO_KEEP_S = 2.0
 
 
-# --- service side ----------------------------------------------------------------
-def _output(
-    header: tuple[int, float, int], prepared: PreparedScan | None, measurement: RadarMeasurement | None, error: str, latency: float
-) -> OdomRadar:
+@dataclass
+class _Waiting:
+    """A scan message held until the gyro covers its pair."""
+
+    seq: int
+    t: float
+    imu_before: int
+    payload: bytes
+    usable: bool
+    arrived: float
+
+
+def _output(result: StreamResult, latency: float) -> OdomRadar:
     """The message for one scan, stamped as ``fdrio run`` stamps its fusion step."""
-    seq, event_time, imu_before = header
+    seq, event_time, imu_before = result.header
+    measurement = result.measurement
     if measurement is None:
-        t = prepared.timestamp if prepared is not None else event_time
-        return OdomRadar(seq, t, "none", imu_before, latency=latency, error=error)
+        t = result.timestamp if result.timestamp is not None else event_time
+        return OdomRadar(seq, t, "none", imu_before, latency=latency, error=result.error)
     r = measurement.registration
     return OdomRadar(
         seq, measurement.t, "measurement", imu_before, measurement.t_prev,
         measurement.vx, measurement.vy, measurement.wz, measurement.quality, measurement.accepted,
-        r.dx, r.dy, r.dyaw, r.quality, latency,
+        r.dx, r.dy, r.dyaw, r.quality, latency, rotation_source=r.rotation_source,
     )
 
 
@@ -80,22 +68,22 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
     """Serve until the replay's end of stream (then publish ours) or a signal."""
     stop = stop or stop_on_signals()
     stream = config.stream
-    workers = max(1, stream.workers)
-    # spawned (not forked): the zenoh session's threads must not be copied
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=exit_with_parent)
+    registrar = StreamRegistrar(config.radar, max(1, stream.workers))
     try:
         bus = Bus(settings, stream.vehicle, "radar_odometry", stream.mode)
         try:
-            control = bus.inbox(bus.keys.init, bus.keys.eos)
-            # lossless: scans queue behind init in the same FIFO, in order;
-            # live: only the newest scan waits
+            keys = (bus.keys.init, bus.keys.eos, bus.keys.imu) if config.radar.gyro_prior else (bus.keys.init, bus.keys.eos)
+            control = bus.inbox(*keys)
+            # lossless: scans queue behind init (and the IMU) in the same FIFO,
+            # in order; live: only the newest scan waits
             scans: Inbox | Latest = control if stream.mode == "lossless" else Latest()
             bus.subscribe(bus.keys.scan, scans.push)
             out = bus.publisher(bus.keys.odom_radar)
             eos_pub = bus.publisher(bus.keys.eos, control=True)
             bus.announce()
             bus.start_status()
-            loop = _Loop(config, bus, pool, out, depth=2 * workers if stream.mode == "lossless" else workers)
+            loop = _Loop(config, bus, registrar, out)
+            bus.wait_for_memory()
             loop.resume()
             loop.serve(control, scans, stop, bus.watch(["replay"], peer_limit(stream)))
             interrupted = stop.is_set()
@@ -104,24 +92,29 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
         finally:
             bus.close()
     finally:
-        pool.shutdown(cancel_futures=True)
+        registrar.close()
     return 130 if interrupted else 0
 
 
 class _Loop:
-    """The service loop's state: the init, the in-order futures, the counters."""
+    """The service loop's state: the init, the gyro, the held scans, the counters."""
 
-    def __init__(self, config: FdrioConfig, bus: Bus, pool: ProcessPoolExecutor, out, depth: int) -> None:
-        self.config, self.bus, self.pool, self.out, self.depth = config, bus, pool, out, depth
-        self.resolution: float | None = None
-        self.odometry: RadarOdometry | None = None
-        self.pending: deque[tuple[Future, float]] = deque()
-        self.early: list[bytes] = []
+    def __init__(self, config: FdrioConfig, bus: Bus, registrar: StreamRegistrar, out) -> None:
+        self.config, self.bus, self.registrar, self.out = config, bus, registrar, out
+        self.live = config.stream.mode == "live"
+        self.init: Init | None = None
+        self.gyro = GyroIntegral() if config.radar.gyro_prior else None
+        self.imu_seen = -1
+        self.waiting: deque[_Waiting] = deque()
+        self.arrivals: dict[int, float] = {}
+        #: time of the newest dispatched usable scan: the next pair's partner
+        self.partner_t: float | None = None
         self.last_seq = -1
         self.dropped = 0
         self.rejected = 0
         self.eos = False
         self.sent_by_replay: int | None = None
+        self.retry_at = time.monotonic() + 2.0
 
     def resume(self) -> None:
         """A restart mid-run: the run's init and the last scan answered, from the bus's memory."""
@@ -132,72 +125,95 @@ class _Loop:
             self.bus.stats.set("in", answered.seq + 1)
 
     def serve(self, control: Inbox, scans: Inbox | Latest, stop: threading.Event, upstream: PeerWatch) -> None:
-        live = scans is not control
         while not stop.is_set():
             if self.eos:
                 upstream.names = frozenset()
             if (reason := upstream.check()) is not None:
                 print(f"radar_odometry: ending: {reason}", file=sys.stderr)
                 break
-            taken = False
-            if len(self.pending) < self.depth:
-                if not self.eos:
-                    taken = self._take(control.get(0.02))
-                if live:  # the newest scan; after the end of stream, the last one left
-                    taken = self._take(scans.get(0.0 if self.eos else 0.02)) or taken
-            self._finish_ready(block=len(self.pending) >= self.depth or self.eos)
-            if self.eos and not self.pending and not taken:
+            if self.init is None and self.waiting and time.monotonic() >= self.retry_at:
+                self.resume()  # scans but no init: the bus's memory did not answer in time at the start
+                self.retry_at = time.monotonic() + 2.0
+            busy = self.registrar.in_flight > 0 or bool(self.waiting)
+            taken = self._drain(control, 0.0 if busy else 0.02)
+            if self.live:  # the newest scan; after the end of stream, the last one left
+                taken = self._take(scans.get(0.0 if busy or self.eos else 0.02)) or taken
+            self._dispatch_covered()
+            self._finish(self.registrar.ready(0.0 if taken else 0.005))
+            if self.eos and not taken and not self.waiting and self.registrar.in_flight == 0:
                 break
         if self.sent_by_replay is not None:
             # scans lost after the last one this service saw are drops too
             self.dropped = max(self.dropped, self.sent_by_replay - self.bus.stats.counts.get("in", 0))
             self.bus.stats.set("dropped", self.dropped)
 
+    def _drain(self, inbox: Inbox, timeout: float, most: int = 512) -> bool:
+        """Handle what the inbox holds (IMU samples come hundreds a second),
+        waiting up to ``timeout`` for the first; False when nothing came."""
+        taken = False
+        for _ in range(most):
+            if not self._take(inbox.get(0.0 if taken else timeout)):
+                break
+            taken = True
+        return taken
+
     def _take(self, item: tuple[str, bytes] | None) -> bool:
         """Handle one received payload; False when there was none."""
         if item is None:
             return False
         key, payload = item
-        if key == self.bus.keys.scan:
-            self.bus.stats.add("in")
-            if self.resolution is None:
-                self.early.append(payload)  # a live scan before init: kept until init
-            else:
-                self._submit(payload)
-            return True
         try:
             message = decode(payload, key)
         except MessageError:
             self._reject()
             return True
-        if isinstance(message, Init) and self.resolution is None:
-            self.resolution = message.resolution
+        if isinstance(message, Scan):
+            self.bus.stats.add("in")
+            self.waiting.append(_Waiting(message.seq, message.t, message.imu_before, payload, not message.error, time.monotonic()))
+        elif isinstance(message, Imu):
+            if self.gyro is not None:
+                self.gyro.extend([message.t], [message.wz])
+            self.imu_seen = max(self.imu_seen, message.seq)
+        elif isinstance(message, Init) and self.init is None:
+            self.init = message
             self.bus.stats.state = "running"
-            self.odometry = RadarOdometry(self.config.radar, message.resolution)
-            for early in self.early:
-                self._submit(early)
-            self.early.clear()
         elif isinstance(message, Eos) and message.source == "replay":
             self.eos = True
             self.sent_by_replay = message.counts.get("scan")
         return True
 
-    def _submit(self, payload: bytes) -> None:
-        self.pending.append((self.pool.submit(_prepare, payload, self.config.radar, self.resolution), time.monotonic()))
+    def _covered(self, scan: _Waiting) -> bool:
+        """Whether the gyro samples the scan's pair needs are in (or never will be)."""
+        if self.gyro is None or self.eos or self.gyro.last_time > scan.t:
+            return True
+        assert self.init is not None
+        if self.live:
+            return time.monotonic() - scan.arrived > GYRO_WAIT_S
+        return self.imu_seen >= scan.imu_before or scan.imu_before >= self.init.n_imu
+
+    def _dispatch_covered(self) -> None:
+        """Send the held scans whose gyro samples are in, in order (none before init)."""
+        while self.waiting and self.init is not None and self._covered(self.waiting[0]):
+            scan = self.waiting.popleft()
+            span = (self.partner_t if self.partner_t is not None else scan.t, scan.t)
+            self.registrar.dispatch(scan.seq, scan.payload, self.init.resolution, self.gyro, span, scan.usable)
+            self.arrivals[scan.seq] = scan.arrived
+            if scan.usable:
+                self.partner_t = scan.t
+                if self.gyro is not None:
+                    self.gyro.forget_before(scan.t - GYRO_KEEP_S)
 
     def _reject(self) -> None:
         self.rejected += 1
         self.bus.stats.set("rejected", self.rejected)
 
-    def _finish_ready(self, block: bool) -> None:
-        while self.pending and (block or self.pending[0][0].done()):
-            future, arrived = self.pending.popleft()
-            header, prepared, error = future.result()
-            block = False
-            if header is None:
+    def _finish(self, results: list[StreamResult]) -> None:
+        for result in results:
+            if result.header is None:
                 self._reject()
                 continue
-            seq = header[0]
+            seq = result.header[0]
+            arrived = self.arrivals.pop(seq, time.monotonic())
             if seq <= self.last_seq:  # resent by a restarted replay: answered already
                 self.bus.stats.add("duplicate")
                 continue
@@ -205,10 +221,9 @@ class _Loop:
                 self.dropped += seq - self.last_seq - 1
                 self.bus.stats.set("dropped", self.dropped)
             self.last_seq = max(self.last_seq, seq)
-            measurement = self.odometry.push(prepared) if prepared is not None else None
             if self.config.stream.debug_delay_s > 0:
                 time.sleep(self.config.stream.debug_delay_s)
             latency = time.monotonic() - arrived
-            self.out.put(_output(header, prepared, measurement, error, latency))
+            self.out.put(_output(result, latency))
             self.bus.stats.latency(latency)
             self.bus.stats.set("out", self.out.sent)

@@ -37,6 +37,7 @@ from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
 from fdrio.messages import Eos, Imu, Init, MessageError, Scan, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
+from fdrio.pipeline.stream_registration import credit_window
 
 #: the services a replay waits for in lossless mode
 CONSUMERS = ("radar_odometry", "fusion", "logger")
@@ -104,6 +105,7 @@ def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> 
     """Where a restarted replay goes on: (the run's init, the last scan and
     IMU sample the bus has seen, the last scan answered), or None for a
     first start (no init of this very sequence remembered)."""
+    bus.wait_for_memory()
     init = bus.recall_message(bus.keys.init)
     if not (isinstance(init, Init) and (init.sequence, init.n_scans, init.t) == (reader.name, n_scans, t0)):
         return None
@@ -162,7 +164,7 @@ def run(
     x, y, yaw = initial_pose(reader.ground_truth(), t0)
     bus = Bus(settings, stream.vehicle, "replay", stream.mode)
     try:
-        credit = Credit(2 * max(1, stream.workers) + 2, bus.stats)
+        credit = Credit(credit_window(stream.workers), bus.stats)
         bus.subscribe(bus.keys.odom_radar, credit.on_payload)
         scan_pub, imu_pub = bus.publisher(bus.keys.scan), bus.publisher(bus.keys.imu)
         init_pub, eos_pub = bus.publisher(bus.keys.init, control=True), bus.publisher(bus.keys.eos, control=True)

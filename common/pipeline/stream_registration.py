@@ -1,0 +1,204 @@
+"""Registration of a scan stream in worker processes, runs of scans per worker.
+
+The streaming counterpart of :mod:`fdrio.pipeline.registration`, for the
+radar odometry service: scans arrive one by one as messages, and each worker
+process owns runs of ``run_length`` consecutive scans. A worker decodes and
+prepares each of its scans once and registers it against the previous one it
+holds; when a run starts on another worker, the scan before it is sent there
+too, as the partner of the run's first pair (one scan prepared twice per
+run). Only the small measurements come back. Why not prepare in the workers
+and register in the service: that hands every prepared image and spectrum
+(3 MB) back through a pipe and leaves the registration on one core.
+
+The pair rule is the offline one (:data:`~fdrio.pipeline.registration.MAX_LOOKBACK`
+by scan sequence number, the newest readable partner), and each pair's gyro
+turn is integrated from the same samples by the same
+:class:`~fdrio.fusion.gyro.GyroIntegral`, so a lossless stream gives the
+offline measurements.
+
+Results are handed back in dispatch order, whatever order the workers finish in.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import RadarConfig
+from ..datasets.base import RadarScan
+from ..fusion.gyro import GyroIntegral
+from ..messages import MessageError, Scan, decode
+from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
+from ..supervise import exit_with_parent
+from .registration import MAX_LOOKBACK
+
+#: scans per run in a stream: short, because a run's results wait for the
+#: runs before it (the replay's credit window must hold workers x run_length)
+STREAM_RUN_LENGTH = 8
+
+
+def credit_window(workers: int, run_length: int = STREAM_RUN_LENGTH) -> int:
+    """Unanswered scans a lossless sender should allow so that every worker
+    has a run to register while the earlier runs' results go out."""
+    return 2 * max(1, workers) * run_length
+
+
+@dataclass(frozen=True)
+class StreamTask:
+    """One scan message for a worker."""
+
+    dispatch: int
+    payload: bytes
+    #: cartesian resolution of the run (from its init message)
+    resolution: float
+    #: gyro samples around the pair, (t, wz); empty: no gyro prior
+    imu_t: NDArray[np.float64]
+    imu_wz: NDArray[np.float64]
+    #: True: only becomes the worker's previous scan (a run's seam partner)
+    partner_only: bool = False
+
+
+@dataclass(frozen=True)
+class StreamResult:
+    """What the worker made of one task (partner-only tasks give none)."""
+
+    dispatch: int
+    #: (seq, event time, imu_before) of the message; None when it was not a scan
+    header: tuple[int, float, int] | None
+    #: the decoded scan's timestamp (None when it could not be used)
+    timestamp: float | None
+    measurement: RadarMeasurement | None
+    error: str
+
+
+class _WorkerState:
+    """One worker's radar odometry (per resolution) and the scan it holds."""
+
+    def __init__(self, config: RadarConfig) -> None:
+        self.config = config
+        self._odometry: dict[float, RadarOdometry] = {}
+        self.previous: tuple[int, PreparedScan] | None = None
+
+    def odometry(self, resolution: float) -> RadarOdometry:
+        if resolution not in self._odometry:
+            self._odometry[resolution] = RadarOdometry(self.config, resolution)
+        return self._odometry[resolution]
+
+    def handle(self, task: StreamTask) -> StreamResult | None:
+        try:
+            message = decode(task.payload)
+        except MessageError as err:
+            return StreamResult(task.dispatch, None, None, None, str(err))
+        if not isinstance(message, Scan):
+            return StreamResult(task.dispatch, None, None, None, f"expected a {Scan.SCHEMA} message, got {message.SCHEMA}")
+        header = (message.seq, message.time, message.imu_before)
+        if message.error:
+            return None if task.partner_only else StreamResult(task.dispatch, header, None, None, message.error)
+        odometry = self.odometry(task.resolution)
+        gyro = GyroIntegral.of(task.imu_t, task.imu_wz) if task.imu_t.size else None
+        scan = RadarScan(
+            message.t, message.azimuth_times, message.azimuths, message.power,
+            message.range_resolution, message.range_offset, message.source,
+        )
+        try:
+            prepared = odometry.front_end.prepare(scan, rotation=not (self.config.gyro_prior and gyro is not None))
+        except ValueError as err:  # a well-formed message the front end cannot use
+            return None if task.partner_only else StreamResult(task.dispatch, header, None, None, f"{Scan.SCHEMA} {message.seq}: {err}")
+        previous, self.previous = self.previous, (message.seq, prepared)
+        if task.partner_only:
+            return None
+        if previous is None or not 0 < message.seq - previous[0] <= MAX_LOOKBACK:
+            return StreamResult(task.dispatch, header, prepared.timestamp, None, "")
+        turn = gyro.turn(previous[1].timestamp, prepared.timestamp) if gyro is not None else None
+        try:
+            measurement = odometry.register(previous[1], prepared, turn)
+        except ValueError as err:
+            self.previous = previous
+            return StreamResult(task.dispatch, header, None, None, str(err))
+        return StreamResult(task.dispatch, header, prepared.timestamp, measurement, "")
+
+
+def _serve(config: RadarConfig, tasks: Any, results: Any) -> None:
+    """A worker process: tasks in, results out, until a ``None`` task."""
+    exit_with_parent()
+    state = _WorkerState(config)
+    while (task := tasks.get()) is not None:
+        result = state.handle(task)
+        if result is not None:
+            results.put(result)
+
+
+class StreamRegistrar:
+    """Dispatches scan messages to worker processes in runs and hands the
+    results back in dispatch order."""
+
+    def __init__(self, config: RadarConfig, workers: int, run_length: int = STREAM_RUN_LENGTH) -> None:
+        if workers < 1 or run_length < 1:
+            raise ValueError(f"need at least one worker and a run of one scan, got {workers}, {run_length}")
+        self.config = config
+        self.run_length = run_length
+        # spawned, not forked: the service's zenoh threads must not be copied
+        context = multiprocessing.get_context("spawn")
+        self._results: Any = context.Queue()
+        self._tasks = [context.Queue() for _ in range(workers)]
+        self._processes = [context.Process(target=_serve, args=(config, q, self._results), daemon=True) for q in self._tasks]
+        for process in self._processes:
+            process.start()
+        self._dispatched = 0
+        self._last_worker: int | None = None
+        #: the newest dispatched scan without an error: (seq, payload, its gyro samples)
+        self._partner: tuple[int, bytes, NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._done: dict[int, StreamResult] = {}
+        self._next = 0
+
+    @property
+    def in_flight(self) -> int:
+        """Scans dispatched and not yet handed back."""
+        return self._dispatched - self._next
+
+    def dispatch(self, seq: int, payload: bytes, resolution: float, gyro: GyroIntegral | None, span: tuple[float, float] | None,
+                 usable: bool = True) -> None:
+        """Send one scan message (sequence number ``seq``) to its worker, with
+        the gyro samples over ``span`` (its partner's and its own time) when
+        there is a gyro; ``usable`` False for a message that carries an error."""
+        worker = (self._dispatched // self.run_length) % len(self._tasks)
+        empty = np.zeros(0)
+        imu_t, imu_wz = gyro.samples(*span) if gyro is not None and span is not None else (empty, empty)
+        partner = self._partner
+        if worker != self._last_worker and partner is not None and 0 < seq - partner[0] <= MAX_LOOKBACK:
+            self._tasks[worker].put(StreamTask(-1, partner[1], resolution, partner[2], partner[3], partner_only=True))
+        self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz))
+        if usable:
+            self._partner = (seq, payload, imu_t, imu_wz)
+        self._last_worker = worker
+        self._dispatched += 1
+
+    def ready(self, timeout: float = 0.0) -> list[StreamResult]:
+        """The results that are next in dispatch order (waiting up to
+        ``timeout`` for the first one)."""
+        try:
+            while True:
+                result = self._results.get(timeout=timeout) if timeout > 0 and self._next not in self._done else self._results.get_nowait()
+                self._done[result.dispatch] = result
+                timeout = 0.0
+        except queue.Empty:
+            pass
+        out = []
+        while self._next in self._done:
+            out.append(self._done.pop(self._next))
+            self._next += 1
+        return out
+
+    def close(self) -> None:
+        """Stop the workers (they also end by themselves if this process dies)."""
+        for tasks in self._tasks:
+            tasks.put(None)
+        for process in self._processes:
+            process.join(timeout=5.0)
+            if process.is_alive():
+                process.kill()
