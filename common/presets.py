@@ -19,16 +19,23 @@ def _paper(config: FdrioConfig) -> FdrioConfig:
 
 
 def _refined(config: FdrioConfig) -> FdrioConfig:
-    """The small-angle and sub-pixel fixes of the radar front end; a gyro bias
-    estimated on line (a 6th state), made observable at every stop by the
-    zero-rate update; the rotating-frame term that keeps the centripetal
-    acceleration out of the lateral velocity."""
-    config.radar = refined_radar_config(config.radar)
+    """The best configuration measured (README, "Ablation"). Radar: the
+    small-angle and sub-pixel fixes of the front end, and each pair's
+    rotation taken from the gyro where the IMU covers it (the radar then
+    measures the translation; without an IMU it falls back to its own
+    rotation). Filter: the gyro bias estimated on line (a 6th state), learned
+    at every stop by the zero-rate update held through the stop; the radar
+    velocity fused as the mean over its pair; the rotating-frame term; the
+    trapezoid rule between events."""
+    config.radar = dataclasses.replace(refined_radar_config(config.radar), gyro_prior=True)
     config.kalman = dataclasses.replace(
         config.kalman,
         estimate_gyro_bias=True,
         stationary_speed=0.05,
+        stationary_hold=True,
         rotating_frame=True,
+        radar_mean_velocity=True,
+        integration="trapezoid",
     )
     return config
 
@@ -38,8 +45,9 @@ PRESETS: dict[str, Callable[[FdrioConfig], FdrioConfig]] = {
     "refined": _refined,
 }
 
-#: what ``fdrio run`` uses when no preset is named
-DEFAULT_PRESET = "paper"
+#: what every command uses when no preset is named: the best measured one
+#: (``paper`` reproduces the paper exactly)
+DEFAULT_PRESET = "refined"
 
 
 def apply_preset(config: FdrioConfig, name: str) -> FdrioConfig:

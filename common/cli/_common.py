@@ -26,7 +26,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, default_preset: str = 
     """--preset, --config and --skip; ``default_preset`` is the command's own
     (kept apart from --preset so that a preset in the file can replace it)."""
     parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                        help=f"named configuration (default: {default_preset}; a preset named in the --config file replaces it)")
+                        help=f"named configuration (default: {default_preset}, the best measured; 'paper' reproduces the "
+                        "paper's exact configuration; a preset named in the --config file replaces it)")
     parser.add_argument("--config", type=Path, metavar="FILE",
                         help="TOML file overriding the preset (sections [radar], [kalman], [stream]; may name its own preset)")
     parser.add_argument("--skip", type=int, metavar="N",

@@ -2,7 +2,7 @@
 
 Simulates the default sequence once (Boreas layout, procedural route; cached
 under ``$FDRIO_CACHE`` or ``~/.cache/fdrio``), runs FD-RIO on it with the
-refined preset (``--preset paper`` for the paper's exact configuration),
+default preset (``--preset paper`` for the paper's exact configuration),
 evaluates it against the simulator's ground truth and prints the metrics table.
 """
 
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
 DEMO_VERSION = 3
 DEMO_SEED = 7
 DEMO_FORMAT = "boreas"
-DEMO_PRESET = "refined"
 #: the demo drive is shorter than the simulator's 2 km default so that the
 #: first demo (simulation included) stays near two minutes on 2 cores; 1.5 km
 #: still holds every KITTI segment length up to 800 m
@@ -77,7 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     # the showcase runs the best measured configuration; --preset paper runs the paper's
-    add_config_arguments(parser, default_preset=DEMO_PRESET)
+    add_config_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("runs") / "demo", help="output folder (default: runs/demo)")
     parser.add_argument("--workers", type=int, help="scan-loading processes (default: one per CPU)")
     parser.set_defaults(func=run)
