@@ -38,10 +38,15 @@ from typing import Any, Callable, Iterable, Mapping
 import zenoh
 
 from .config import StreamConfig
-from .messages import Keys, Message, MessageError, Status, decode, encode
+from .messages import Eos, Keys, Message, MessageError, Status, decode, encode
 
 #: the port a service connects to when nothing else is configured (zenoh's own default)
 DEFAULT_PORT = 7447
+#: seconds a (re)starting service waits for the logger, the bus's memory, to be reachable
+MEMORY_WAIT_S = 3.0
+#: longest wait for the answers to a recall (zenoh ends it as soon as every holder
+#: answered, at once when there is none; a holder starved of CPU can take seconds)
+RECALL_TIMEOUT_S = 10.0
 
 
 class BusError(RuntimeError):
@@ -387,30 +392,33 @@ class LatestValues:
 
     Why: a service restarted in the middle of a run needs what was said once
     at its start (the ``init`` message) and where the others have got to (the
-    last state, scan, IMU sample, radar output). The logger hosts one for the
-    whole namespace (it hears everything anyway) and the replay one for its
-    ``init``, so a restarted service can :meth:`Bus.recall` them under
-    ``fdrio up``, docker compose and systemd alike.
+    last state, scan, IMU sample, radar output, and which streams have
+    ended). The logger hosts one for the whole namespace (it hears everything
+    anyway) and the replay one for its ``init``, so a restarted service can
+    :meth:`Bus.recall` them under ``fdrio up``, docker compose and systemd
+    alike. End-of-stream markers share one key, so the newest of each
+    service is held.
     """
 
     def __init__(self) -> None:
-        self._values: dict[str, bytes] = {}
+        self._values: dict[tuple[str, str], bytes] = {}
         self._lock = threading.Lock()
 
     def push(self, key: str, payload: bytes) -> None:
         """Hold ``payload`` if it is a valid message for ``key``: a malformed
         one never displaces the last good one."""
         try:
-            decode(payload, key)
+            message = decode(payload, key)
         except MessageError:
             return
+        slot = message.source if isinstance(message, Eos) else ""
         with self._lock:
-            self._values[key] = payload
+            self._values[(key, slot)] = payload
 
     def on_query(self, query: Any) -> None:
         wanted = query.key_expr
         with self._lock:
-            matches = [(k, v) for k, v in self._values.items() if wanted.intersects(zenoh.KeyExpr(k))]
+            matches = [(k, v) for (k, _), v in self._values.items() if wanted.intersects(zenoh.KeyExpr(k))]
         for key, payload in matches:
             query.reply(key, payload)
 
@@ -531,16 +539,34 @@ class Bus:
         self._declared.append(self._session.declare_queryable(key_expr, store.on_query, complete=False))
         return store
 
-    def recall(self, key: str, timeout: float = 2.0) -> bytes | None:
+    def wait_for_memory(self, holder: str = "logger", wait_s: float = MEMORY_WAIT_S) -> bool:
+        """Wait (up to ``wait_s``) until the service that holds the bus's
+        memory is reachable, so that :meth:`recall` asks it rather than a bus
+        whose links are still being set up; False when it did not appear (a
+        pipeline without a logger: recall then finds what others hold)."""
+        alive = self.alive()
+        deadline = time.monotonic() + wait_s
+        while holder not in alive.names() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return holder in alive.names()
+
+    def recall_all(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> list[bytes]:
+        """Every payload held for ``key`` (the end-of-stream markers: one per service)."""
+        # no consolidation: zenoh would otherwise keep one reply per key
+        replies = self._session.get(key, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
+        return [reply.ok.payload.to_bytes() for reply in replies if reply.ok is not None]
+
+    def recall(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> bytes | None:
         """The newest payload on ``key`` that a :meth:`serve_latest` holds
         (``None``: nobody holds one). Declare the subscriptions first, so
-        nothing published meanwhile falls between the answer and them."""
+        nothing published meanwhile falls between the answer and them, and
+        call :meth:`wait_for_memory` once before."""
         for reply in self._session.get(key, timeout=timeout):
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
         return None
 
-    def recall_message(self, key: str, timeout: float = 2.0) -> Message | None:
+    def recall_message(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> Message | None:
         """:meth:`recall`, decoded (``None`` also when the answer is not a
         valid message for that key: a foreign store's)."""
         payload = self.recall(key, timeout)

@@ -123,7 +123,10 @@ def launch(
             supervisor.start(name, service_command(name, config_path, config, bus_args, Path(sequence), mcap), result.logs[name])
         deadline = None if timeout is None else time.monotonic() + timeout
         alive = hub.alive()
-        while not result.failure and not supervisor.children["logger"].done:
+        pipeline = [c for name, c in supervisor.children.items() if name != "logger"]
+        # done when the logger ended at the final end of stream, or (a logger
+        # restarted after it) when every other service has ended its run
+        while not result.failure and not supervisor.children["logger"].done and not all(c.done for c in pipeline):
             supervisor.poll(came_up=alive.seen)
             if failed := [c.name for c in supervisor.given_up()]:
                 logs = ", ".join(str(result.logs[n]) for n in failed)

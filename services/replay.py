@@ -35,7 +35,7 @@ from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
-from fdrio.messages import Eos, Imu, Init, MessageError, Scan, decode, encode
+from fdrio.messages import Eos, Imu, Init, MessageError, Scan, Status, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
 from fdrio.pipeline.stream_registration import credit_window
 
@@ -43,35 +43,60 @@ from fdrio.pipeline.stream_registration import credit_window
 CONSUMERS = ("radar_odometry", "fusion", "logger")
 
 
-class Credit:
-    """Scans published minus scans the odometry has answered for."""
+#: consumers that acknowledge scans in their status (``scan_seq``: the newest
+#: scan they have handled), and how many scans more than the odometry's window
+#: they may lag (their status comes once a second)
+STATUS_ACKNOWLEDGED = ("fusion", "logger")
+STATUS_SLACK = 64
 
-    def __init__(self, window: int, stats: ServiceStats) -> None:
-        self.window = window
+
+class Credit:
+    """Scans published minus scans each consumer has acknowledged: the radar
+    odometry by its answers, the fusion and the logger by their status.
+
+    Why all of them: the odometry's answers alone bound only its own queue; a
+    logger (or fusion) slower than the odometry would queue every scan it has
+    not written yet, without bound (measured: 8 GB in 29 minutes). So in
+    lossless mode the replay goes at the pace of the slowest consumer.
+    """
+
+    def __init__(self, window: int, stats: ServiceStats, acknowledging: tuple[str, ...] = ()) -> None:
         self.stats = stats
-        self._answered = -1
+        self.limits = {"radar_odometry": window, **{name: window + STATUS_SLACK for name in acknowledging}}
+        self._acked = dict.fromkeys(self.limits, -1)
         self._cond = threading.Condition()
 
     def on_payload(self, key: str, payload: bytes) -> None:
+        """An ``odom/radar`` message: the odometry answered that scan."""
         try:
             message = decode(payload, key)
         except MessageError:
             self.stats.add("rejected")
             return
-        self.answer(message.seq)
+        self.acknowledge("radar_odometry", message.seq)
 
-    def answer(self, seq: int) -> None:
-        """Scans up to ``seq`` need no answer any more (answered, or written off)."""
+    def on_status(self, key: str, payload: bytes) -> None:
+        """A status message: how far its service has got (``scan_seq``)."""
+        try:
+            message = decode(payload, key)
+        except MessageError:
+            self.stats.add("rejected")
+            return
+        if isinstance(message, Status) and message.service in self._acked and "scan_seq" in message.counts:
+            self.acknowledge(message.service, message.counts["scan_seq"])
+
+    def acknowledge(self, consumer: str, seq: int) -> None:
+        """``consumer`` needs no scan up to ``seq`` any more (handled, or written off)."""
         with self._cond:
-            self._answered = max(self._answered, seq)
+            self._acked[consumer] = max(self._acked[consumer], seq)
             self._cond.notify_all()
 
     def wait(self, seq: int, stop: threading.Event, gone: Callable[[], dict[str, float]]) -> bool:
-        """Block until scan ``seq`` may go out (fewer than ``window``
-        unanswered); False when a consumer went away meanwhile (its answers
-        may never come: the caller deals with it, then waits again)."""
+        """Block until scan ``seq`` may go out (no consumer more than its limit
+        behind); False when a consumer went away meanwhile (its
+        acknowledgements may never come: the caller deals with it, then waits again)."""
         with self._cond:
-            while seq - self._answered > self.window and not stop.is_set():
+            while any(seq - self._acked[n] > limit for n, limit in self.limits.items()) and not stop.is_set():
                 if gone():
                     return False
                 self._cond.wait(0.1)
@@ -86,8 +111,8 @@ class Consumers:
 
     def hold(self, stop: threading.Event, last_scan: int) -> None:
         """Pause while a consumer is gone (:class:`BusError` once one stays
-        away too long); a radar odometry that came back lost the scans up to
-        ``last_scan`` that it had not answered."""
+        away too long); a consumer that came back (restarted) lost the scans
+        up to ``last_scan`` that it had not acknowledged."""
         gone = set(self.watch.gone())
         if not gone:
             return
@@ -97,8 +122,8 @@ class Consumers:
             gone |= set(self.watch.gone())
             stop.wait(0.05)
         self.watch.check()
-        if "radar_odometry" in gone:
-            self.credit.answer(last_scan)
+        for consumer in gone & set(self.credit.limits):
+            self.credit.acknowledge(consumer, last_scan)
 
 
 def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> tuple[Init, int, int, int] | None:
@@ -164,8 +189,10 @@ def run(
     x, y, yaw = initial_pose(reader.ground_truth(), t0)
     bus = Bus(settings, stream.vehicle, "replay", stream.mode)
     try:
-        credit = Credit(credit_window(stream.workers), bus.stats)
+        acknowledging = tuple(n for n in STATUS_ACKNOWLEDGED if n in wait_for)
+        credit = Credit(credit_window(stream.workers), bus.stats, acknowledging)
         bus.subscribe(bus.keys.odom_radar, credit.on_payload)
+        bus.subscribe(bus.keys.status_all, credit.on_status)
         scan_pub, imu_pub = bus.publisher(bus.keys.scan), bus.publisher(bus.keys.imu)
         init_pub, eos_pub = bus.publisher(bus.keys.init, control=True), bus.publisher(bus.keys.eos, control=True)
         held_init = bus.serve_latest(bus.keys.init)
@@ -177,7 +204,7 @@ def run(
         if resumed is not None:
             init, last_scan, last_imu, answered = resumed
             held_init.push(bus.keys.init, encode(init))
-            credit.answer(answered)
+            credit.acknowledge("radar_odometry", answered)
             scan_pub.sent, imu_pub.sent = last_scan + 1, last_imu + 1  # the run's totals go on
             bus.stats.add("resumed")
         bus.announce()

@@ -10,12 +10,12 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
 from fdrio import messages as m
-from fdrio.bus import Bus, BusSettings, settings_to_args
+from fdrio.bus import Bus, BusSettings, free_port, loopback, settings_to_args
 from fdrio.config import load_config
 from fdrio.datasets.base import ImuSeries, PoseSeries
 from fdrio.datasets.constants import BOREAS_OLD
@@ -45,6 +45,15 @@ def write_drive(root: Path, *, seed: int, speed: float, yaw_rate: float, n_scans
     writer.write_ground_truth(PoseSeries(t, speed / yaw_rate * np.sin(yaw), speed / yaw_rate * (1 - np.cos(yaw)), yaw))
     writer.finish()
     return root
+
+
+def hub_on_free_port(vehicle: str, service: str) -> Iterator[tuple[int, Bus]]:
+    """A test's own bus (for a fixture to yield from): a hub on a free loopback
+    port that the services connect to, as ``service`` of ``vehicle``."""
+    port = free_port()
+    bus = Bus(loopback(port, hub=True), vehicle, service)
+    yield port, bus
+    bus.close(linger=0)
 
 
 def write_config(path: Path, vehicle: str, image_size: int = 128, **stream: object) -> Path:

@@ -42,7 +42,8 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
-    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\n')
+    # peer_timeout_s: a restart on a loaded machine can take longer than the default 30 s
+    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\n')
     return path
 
 
@@ -72,8 +73,11 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     orphans: dict[str, list[int]] = {}
     try:
         runner.start()
-        for name, scans in (("radar_odometry", 16), ("fusion", 36), ("replay", 56)):
-            wait_until(lambda: board.count("replay", "scan_out") >= scans, 300, f"{scans} scans replayed")
+        # each is killed once it has done work that a restart must not lose or repeat
+        # (the replay first: it runs ahead of the others and ends first)
+        progress = (("replay", "replay", "scan_out", 10), ("radar_odometry", "radar_odometry", "out", 24), ("fusion", "fusion", "out", 2500))
+        for name, service, count, at_least in progress:
+            wait_until(lambda: board.count(service, count) >= at_least, 300, f"{service} {count} {at_least}")
             below = _kill(name)
             wait_until(lambda: name not in tester.alive().names(), 30, f"{name}'s token to go")
             wait_until(lambda: name in tester.alive().names(), 120, f"{name} to be restarted")
@@ -101,6 +105,11 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     t = np.array([p.t for p in poses])
     xy = np.array([[p.x, p.y] for p in poses])
     assert np.isfinite(xy).all() and np.all(np.diff(t) >= 0)
+    # every scan and IMU sample was fused (a pose at its time) or counted lost
+    eos = {e.source: e.counts for e in raw_messages(result.mcaps, keys.eos)}
+    sources = [p.source for p in poses]
+    assert sources.count("radar") + eos["fusion"]["scans_lost"] == eos["replay"]["scan"]
+    assert sources.count("imu") + eos["fusion"]["imu_lost"] == eos["replay"]["imu"]
     steps = np.hypot(*np.diff(xy, axis=0).T)
     assert np.all(steps <= 25.0 * np.maximum(np.diff(t), 0.01) + 0.05)  # never faster than 25 m/s
 
@@ -125,8 +134,10 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
             counterfactual.on_radar(stamp, measurement if streamed is not None and streamed.kind == "measurement" else None)
     cf = counterfactual.trajectory()
     full = offline.trajectory
+    at = int(np.searchsorted(full.t, t[-1]))  # the offline pose at the streamed run's last event
+    assert full.t[at] == t[-1]
     errors = {
-        "offline": _end_error(full.t[-1], full.x[-1], full.y[-1], gt),
+        "offline": _end_error(full.t[at], full.x[at], full.y[at], gt),
         "offline with the stream's gaps": _end_error(cf.t[-1], cf.x[-1], cf.y[-1], gt),
         "streamed with kills": _end_error(t[-1], xy[-1, 0], xy[-1, 1], gt),
     }

@@ -20,7 +20,7 @@ from fdrio.datasets.constants import BOREAS_OLD
 from fdrio.mcaplog import RunLogReader
 from fdrio.supervise import descendants
 from reliability_helpers import (
-    T0, StatusBoard, alive_pids, patched_zenoh_config, raw_messages, start_router, start_services, wait_until,
+    T0, StatusBoard, alive_pids, hub_on_free_port, patched_zenoh_config, raw_messages, start_router, start_services, wait_until,
     write_config, write_drive,
 )
 from scan_helpers import make_scan
@@ -28,11 +28,8 @@ from scan_helpers import make_scan
 
 @pytest.fixture()
 def hub():
-    """The test's own bus: a hub on a free loopback port that the services connect to."""
-    port = free_port()
-    bus = Bus(loopback(port, hub=True), "t", "tester")
-    yield port, bus
-    bus.close(linger=0)
+    """The test's own bus, which the services connect to."""
+    yield from hub_on_free_port("t", "tester")
 
 
 def _scan_message(seq: int, imu_before: int = 0) -> m.Scan:

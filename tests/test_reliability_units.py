@@ -5,12 +5,10 @@ logger's file-level care (never overwrite, sync)."""
 
 from __future__ import annotations
 
-import os
 import re
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -19,7 +17,7 @@ import numpy as np
 import pytest
 
 from fdrio import messages as m
-from fdrio.bus import Bus, free_port, loopback
+from fdrio.bus import Bus, loopback
 from fdrio.config import FdrioConfig
 from fdrio.mcaplog import RunLogReader, RunLogWriter, unused_path
 from fdrio.pipeline import Fusion, ImuEvent
@@ -27,6 +25,7 @@ from fdrio.pipeline.gaps import SequenceGaps
 from fdrio.radar.odometry import RadarMeasurement, Registration
 from fdrio.services.launcher import log_files
 from fdrio.supervise import RestartPolicy, Supervisor, descendants
+from reliability_helpers import hub_on_free_port
 
 POOL_SCRIPT = """
 import os, sys, time
@@ -227,10 +226,8 @@ def test_a_diverged_pose_still_decodes_for_the_logger_to_count() -> None:
 
 @pytest.fixture()
 def hub():
-    port = free_port()
-    bus = Bus(loopback(port, hub=True), "v", "logger")
-    yield port, bus
-    bus.close(linger=0)
+    """The hub plays the logger: the bus's memory."""
+    yield from hub_on_free_port("v", "logger")
 
 
 def test_recall_gives_the_newest_payload_a_store_holds(hub) -> None:
@@ -253,6 +250,13 @@ def test_recall_gives_the_newest_payload_a_store_holds(hub) -> None:
             assert time.monotonic() < deadline
             time.sleep(0.02)
         assert peer.recall_message(peer.keys.state) is None
+        eos = peer.publisher(peer.keys.eos, control=True)  # one key, one marker per service: each is held
+        for source in ("replay", "radar_odometry"):
+            eos.put(m.Eos(0, time.time(), source, {}))
+        while len(ended := {m.decode(p).source for p in peer.recall_all(peer.keys.eos)}) < 2:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        assert ended == {"replay", "radar_odometry"}
     finally:
         peer.close(linger=0)
 

@@ -32,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--rate", type=float, default=None, help="1 real time, k x real time, 0 as fast as consumed (default: stream.rate)")
     parser.add_argument("--mode", choices=("lossless", "live"), default=None, help="delivery mode (default: stream.mode)")
     parser.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    parser.add_argument("--vehicle", default=None, help="key namespace fdrio/<vehicle>/ (default: stream.vehicle)")
     parser.add_argument(
         "--zenoh-config", type=Path, default=None, metavar="FILE",
         help="zenoh json5 file for every process (e.g. a client of a site's router; default: a private loopback hub)",
@@ -88,7 +89,7 @@ def _print_metrics(mcaps: list[Path], sequence: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..services.launcher import launch
 
-    config = with_stream_overrides(config_from_args(args), rate=args.rate, mode=args.mode)
+    config = with_stream_overrides(config_from_args(args), rate=args.rate, mode=args.mode, vehicle=args.vehicle)
     sequence = args.path if args.path is not None else _default_sequence()
     # the services read the resolved configuration (preset + file + options), kept beside the log
     args.out.mkdir(parents=True, exist_ok=True)
