@@ -123,6 +123,8 @@ class _Loop:
         if (answered := self.bus.recall_message(self.bus.keys.odom_radar)) is not None:
             self.last_seq = answered.seq  # scans up to it were answered by the previous life
             self.bus.stats.set("in", answered.seq + 1)
+        for eos in self.bus.recall_all(self.bus.keys.eos) if self.init is not None else ():
+            self._take((self.bus.keys.eos, eos))  # the replay may have ended meanwhile
 
     def serve(self, control: Inbox, scans: Inbox | Latest, stop: threading.Event, upstream: PeerWatch) -> None:
         while not stop.is_set():
