@@ -5,8 +5,9 @@ Usage: ``python benchmarks/kiss_icp_settings.py SEQ [SEQ ...] [--workers N] [--j
 Each drive is decoded once (the 24 strongest bins of every azimuth are
 kept, which is all any setting here reads); then KISS-ICP runs for the
 issue's starting point (12 returns per azimuth above 0.25, voxel 0.8 m) and
-for one-at-a-time changes of each knob, and every run is scored with the
-same KITTI 2-D drift as ``fdrio compare``. The setting kept in
+one-at-a-time changes of each knob, and again around the better threshold
+of that first round (:data:`SETTINGS`); every run is scored with the same
+KITTI 2-D drift as ``fdrio compare``. The setting kept in
 :data:`fdrio.baselines.kiss_icp_peer.DEFAULT` is the one with the best mean
 over the drives given; it is not tuned per sequence. The README ("Peers and
 baselines") holds the table this printed.
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fdrio.baselines.kiss_icp_peer import DEFAULT, KissRadarConfig, in_world, register_clouds, strongest_returns
+from fdrio.baselines.kiss_icp_peer import KissRadarConfig, in_world, register_clouds, strongest_bins, strongest_returns
 from fdrio.baselines.method import NotApplicable
 from fdrio.baselines.scan_pool import load_scans
 from fdrio.cli.run import default_step
@@ -35,18 +36,33 @@ from fdrio.pipeline.events import selected_scans
 
 #: the most returns per azimuth any setting below reads
 KEEP = 24
-SETTINGS = [
-    DEFAULT,
-    *(dataclasses.replace(DEFAULT, k=k) for k in (6, 24)),
-    *(dataclasses.replace(DEFAULT, threshold=t) for t in (0.15, 0.35)),
-    *(dataclasses.replace(DEFAULT, voxel_size=v) for v in (0.5, 1.2)),
-]
+#: the project's issue 7 started KISS-ICP at 12 returns above 0.25, voxel 0.8 m
+ISSUE = KissRadarConfig(k=12, threshold=0.25, voxel_size=0.8)
+
+
+def one_at_a_time(centre: KissRadarConfig, thresholds: tuple[float, ...]) -> list[KissRadarConfig]:
+    """``centre`` and each knob moved alone: k halved and doubled, the given
+    thresholds, the voxel 0.5 and 1.2 m."""
+    return [
+        centre,
+        *(dataclasses.replace(centre, k=k) for k in (centre.k // 2, centre.k * 2)),
+        *(dataclasses.replace(centre, threshold=t) for t in thresholds),
+        *(dataclasses.replace(centre, voxel_size=v) for v in (0.5, 1.2)),
+    ]
+
+
+#: two rounds: around the issue's setting, then around the threshold that
+#: won the first round on seed 31 (0.35: fewer, stronger points)
+SETTINGS = list(dict.fromkeys([
+    *one_at_a_time(ISSUE, (0.15, 0.35)),
+    *one_at_a_time(dataclasses.replace(ISSUE, threshold=0.35), (0.45, 0.55)),
+]))
 
 
 def _strongest_only(keep: int, scan: RadarScan) -> RadarScan:
     """The scan with every bin but the ``keep`` strongest of each azimuth zeroed
     (the same k strongest for any k <= keep), stored sparse to travel cheaply."""
-    bins = np.argpartition(scan.power, scan.n_bins - keep, axis=1)[:, -keep:]
+    bins = strongest_bins(scan.power, keep)
     return dataclasses.replace(scan, power=np.stack((bins, np.take_along_axis(scan.power, bins, axis=1))).astype(np.uint16))
 
 

@@ -20,7 +20,7 @@ import pytest
 from fdrio.baselines.dead_reckoning import dead_reckon, run_dead_reckoning
 from fdrio.baselines.gyro import GyroHeading, Standstill, cumulative_yaw, first_seconds, mean_over
 from fdrio.baselines.gyro_radar import run_gyro_radar
-from fdrio.baselines.kiss_icp_peer import run_kiss_icp, strongest_returns
+from fdrio.baselines.kiss_icp_peer import run_kiss_icp, strongest_bins, strongest_returns
 from fdrio.baselines.method import MethodResult, NotApplicable
 from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
 from fdrio.datasets.constants import BOREAS_OLD
@@ -117,9 +117,10 @@ def test_baseline_bias_comes_from_the_radar_standstill_not_the_ground_truth(driv
     result = run_gyro_radar(reader, workers=2)
     notes = result.notes
     assert notes["standstill_source"] == "radar"
-    # the scans from the first (T0) to the last still one (T0 + REST)
-    assert notes["standstill_s"] == pytest.approx(REST, abs=1e-3)
-    # 300 samples of 0.002 rad/s noise: the mean is good to a few 1e-4
+    # the pairs up to the one ending at T0 + REST stand still; the window ends
+    # at that pair's earlier scan
+    assert notes["standstill_s"] == pytest.approx(REST - PERIOD, abs=1e-3)
+    # 250 samples of 0.002 rad/s noise: the mean is good to a few 1e-4
     assert notes["gyro_bias_rad_s"] == pytest.approx(GYRO_BIAS, abs=4e-4)
     # without ground truth the start is the origin; the shape of the motion is the same
     with_gt = baseline
@@ -219,6 +220,15 @@ def test_strongest_returns_geometry_and_stamps() -> None:
     assert latest == scan.azimuth_times[100]
     with pytest.raises(ValueError, match="k must be"):
         strongest_returns(scan, k=0, threshold=0.5)
+
+
+def test_strongest_bins_break_ties_towards_the_sensor_and_come_in_range_order() -> None:
+    power = np.zeros((2, 50), np.uint8)
+    power[0, [30, 10, 20, 40]] = [255, 255, 255, 200]
+    power[1, [5, 45]] = [90, 91]
+    assert strongest_bins(power, 2).tolist() == [[10, 20], [5, 45]]
+    # the k strongest are the first k of the 2k strongest, whatever the ties
+    assert strongest_bins(power, 3)[0].tolist() == [10, 20, 30]
 
 
 def test_kiss_icp_tracks_the_known_motion(drive: Path) -> None:

@@ -85,7 +85,10 @@ def test_ablation_gains_the_yardstick_rows_scored_as_compare_scores_them(compare
     from fdrio.evaluation.ablation import run_ablation
     from fdrio.presets import apply_preset
 
-    rows, _ = run_ablation(open_sequence(short_drives["boreas"]), apply_preset(FdrioConfig(), "paper"), step=4, workers=2, progress=False)
+    # the short drive stands too briefly for the paper rows' ground-truth bias
+    # calibration; their bias does not touch rows 8 and 9, so any value does
+    reader = open_sequence(short_drives["boreas"])
+    rows, _ = run_ablation(reader, apply_preset(FdrioConfig(), "paper"), step=4, gyro_bias=0.0, workers=2, progress=False)
     yardsticks = {row.name: (row.number, row.metrics) for row in rows if row.name in (gyro_radar.NAME, dead_reckoning.NAME)}
     assert [number for number, _ in yardsticks.values()] == [8, 9]
     # the same methods on the same scans, the same scorer: the same figures as compare's

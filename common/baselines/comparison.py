@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..config import FdrioConfig
-from ..datasets.base import SequenceReader
-from ..datasets.base import PoseSeries
+from ..datasets.base import PoseSeries, SequenceReader
 from ..evaluation.kitti import EvaluationError, Metrics, evaluate_trajectory
 from ..pipeline.offline import run_offline
 from ..presets import DEFAULT_PRESET, apply_preset
@@ -125,7 +124,7 @@ def run_comparison(
 
 def standstill_of(result: MethodResult) -> Standstill:
     """The standstill a gyro + radar result calibrated on (its notes)."""
-    t0 = float(result.poses.t[0])
+    t0 = float(result.notes["standstill_t0"])
     return Standstill(t0, t0 + float(result.notes["standstill_s"]), str(result.notes["standstill_source"]))
 
 

@@ -11,10 +11,12 @@ are chained, one pose per scan; nothing is filtered.
 The standstill is found without ground truth, from the radar itself: it is
 the run of leading pairs whose translation is slower than
 :data:`STANDSTILL_SPEED` (the vehicle stands while the radar sees no
-motion), and the bias is the mean gyro from the first scan to the last still
-one. While that run lasts the turns use the mean so far (they are a few
-hundredths of a degree at a standstill anyway); from the first moving pair
-on, the bias is fixed. A drive that moves from its first pair gets no
+motion), and the bias is the mean gyro from the first scan to the earlier
+scan of the last still pair: by the later one the car may be starting off,
+which matters little to the gyro but much to the accelerometer mean that
+dead reckoning takes from the same window. While that run lasts the turns
+use the mean so far (a few hundredths of a degree at a standstill); from the
+first moving pair on, the bias is fixed. A drive that moves from its first pair gets no
 standstill and a zero bias, which the result's notes say.
 
 Every piece is the library's: :class:`~fdrio.radar.polar.PolarToCartesian`,
@@ -112,7 +114,8 @@ def run_gyro_radar(reader: SequenceReader, *, workers: int | None = None, progre
             register_s += time.perf_counter() - tick
             dx, dy = peak.shift[0] * resolution, peak.shift[1] * resolution
             if standstill_open and np.hypot(dx, dy) < STANDSTILL_SPEED * (t_all[k] - t_all[j]):
-                standstill = Standstill(t_all[0], t_all[k], "radar")
+                # up to the pair's earlier scan: by the later one the car may be starting off
+                standstill = Standstill(t_all[0], t_all[j], "radar")
                 bias = mean_over(imu, standstill)[0]
             else:
                 standstill_open = False
@@ -128,5 +131,10 @@ def run_gyro_radar(reader: SequenceReader, *, workers: int | None = None, progre
     yaw = start[2] + turned - turned[0]
     x, y = chain_poses(start, yaw, np.asarray(steps))
     poses = PoseSeries(t, x, y, wrap_angle(yaw))
-    notes: dict[str, float | str] = {"gyro_bias_rad_s": bias, "standstill_s": standstill.seconds, "standstill_source": standstill.source}
+    notes: dict[str, float | str] = {
+        "gyro_bias_rad_s": bias,
+        "standstill_t0": float(standstill.t0),
+        "standstill_s": float(standstill.seconds),
+        "standstill_source": standstill.source,
+    }
     return MethodResult(NAME, poses, len(used), time.perf_counter() - started, register_s, notes)

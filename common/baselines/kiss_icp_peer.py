@@ -20,9 +20,28 @@ the stamps by their min and max and de-skews every point to the pose at the
 in the first frame's. So each pose is dated with the latest point's azimuth
 time, and the planar part of the SE(3) pose (x, y, yaw) is kept.
 
-The settings (:data:`DEFAULT`) were chosen once, on this project's simulated
-drives, and are not tuned per sequence. See the README ("Peers and
-baselines") for the figures that chose them.
+The settings (:data:`DEFAULT`) were chosen once, on two simulated drives
+(Boreas layout seed 31, MulRan layout seed 32, 2 km each), with
+``benchmarks/kiss_icp_settings.py``: the issue's starting point (k 12 above
+0.25, voxel 0.8 m) and each knob moved alone, then again around threshold
+0.35. Mean KITTI drift over the two drives (t % / deg/100m):
+
+============================  ==============  ====================
+setting                       mean            note
+============================  ==============  ====================
+k 12, > 0.25, voxel 0.8 m     8.47 / 3.615    the issue's start
+**k 6, > 0.25, voxel 0.8 m**  **1.88 / 0.748** kept: best mean
+k 12, > 0.25, voxel 1.2 m     2.51 / 0.987    second
+k 12, > 0.15, voxel 0.8 m     3.13 / 1.177
+k 12, > 0.35, voxel 1.2 m     4.60 / 1.770    0.83 % on Boreas, 8.4 % on MulRan
+k 12, > 0.45, voxel 0.8 m     117.5 / 28.5    too few points: lost
+============================  ==============  ====================
+
+KISS-ICP on radar points is fragile here: the same setting differed by a
+factor of four on one drive when only the choice among tied 8-bit levels
+changed (hence :func:`strongest_bins`' tie rule), and thresholds that suit
+one layout lose track on the other. The README ("Peers and baselines")
+holds the whole table; the settings are not tuned per sequence.
 """
 
 from __future__ import annotations
@@ -56,7 +75,7 @@ class KissRadarConfig:
     """How a radar scan becomes KISS-ICP's input, and KISS-ICP's own settings."""
 
     #: strongest returns kept per azimuth
-    k: int = 12
+    k: int = 6
     #: power threshold (0..1) a return must exceed
     threshold: float = 0.25
     #: KISS-ICP's map voxel, metres
@@ -75,6 +94,22 @@ DEFAULT = KissRadarConfig()
 RadarCloud = tuple[NDArray[np.float64], NDArray[np.float64], float]
 
 
+def strongest_bins(power: NDArray[np.uint8], k: int) -> NDArray[np.intp]:
+    """Per row (azimuth), the columns (range bins) of the ``k`` highest
+    levels, in range order.
+
+    Why a tie rule and an order: 8-bit levels tie often (saturated near
+    returns), and KISS-ICP's voxel filter keeps the first point of each voxel,
+    so which tied bin is kept, and in what order, moved its drift by a third
+    on a short drive. Among equal levels the nearer bin wins, and the bins are
+    sorted, so the cloud is the same however it is computed (the k strongest
+    are the first k of any larger set of strongest).
+    """
+    n = power.shape[1]
+    key = power.astype(np.int32) * n + (n - 1 - np.arange(n, dtype=np.int32))
+    return np.sort(np.argpartition(key, n - k, axis=1)[:, -k:], axis=1)
+
+
 def strongest_returns(scan: RadarScan, k: int, threshold: float) -> RadarCloud:
     """The ``k`` strongest bins of every azimuth above ``threshold`` as a
     body-frame 2-D cloud, with the sweep-normalised stamp of each point and
@@ -82,7 +117,7 @@ def strongest_returns(scan: RadarScan, k: int, threshold: float) -> RadarCloud:
     if k < 1 or k > scan.n_bins:
         raise ValueError(f"{scan.source}: k must be in 1..{scan.n_bins}, got {k}")
     power = scan.power
-    bins = np.argpartition(power, power.shape[1] - k, axis=1)[:, -k:]
+    bins = strongest_bins(power, k)
     level = np.take_along_axis(power, bins, axis=1).astype(np.float64) / 255.0
     rows, cols = np.nonzero(level > threshold)
     ranges = bins[rows, cols] * scan.range_resolution + scan.range_offset
