@@ -202,3 +202,7 @@ class StreamRegistrar:
             process.join(timeout=5.0)
             if process.is_alive():
                 process.kill()
+        for tasks in self._tasks:
+            # what a killed worker never read must not hold this process at exit
+            # (the queue's feeder thread would wait on its pipe for ever)
+            tasks.cancel_join_thread()
