@@ -154,3 +154,14 @@ def test_devkit_load_radar_decodes_our_scans(tmp_path: Path, monkeypatch: pytest
         assert np.array_equal(azimuths.reshape(-1), scan.azimuths.astype(np.float32))
         min_bin = int(round(2.5 / resolution))  # the devkit zeroes the near range
         assert np.array_equal(fft_data[:, min_bin:], scan.power[:, min_bin:].astype(np.float32) / 255.0)
+
+
+def test_scan_time_comes_from_the_file_name_without_a_decode(tmp_path: Path) -> None:
+    """Boreas names a scan by its middle azimuth's stamp: the event order reads
+    it from the name (no decode in the main process), exactly the decoded time."""
+    writer = BoreasWriter(tmp_path)
+    path = writer.write_scan(make_scan(1_628_170_440_123_456, BOREAS_OLD, seed=3))
+    reader = BoreasReader(tmp_path)
+    assert reader.scan_time(path) == reader.read_scan(path).timestamp
+    path.write_bytes(path.read_bytes()[:300])  # a broken file still has its time
+    assert reader.scan_time(path) == 1_628_170_440.123456

@@ -108,3 +108,17 @@ def test_writer_refuses_times_it_cannot_store(tmp_path: Path) -> None:
     skewed = RadarScan(scan.timestamp, scan.azimuth_times * 1.0 + np.linspace(0, 0.01, 400), scan.azimuths, scan.power, MULRAN.range_resolution, 0.0)
     with pytest.raises(ValueError, match="evenly spaced"):
         MulranWriter(tmp_path).write_scan(skewed)
+
+
+def test_scan_time_comes_from_the_file_name_without_a_decode(tmp_path: Path) -> None:
+    """The event order is built from every scan's time before any is decoded:
+    the name gives exactly the decoded scan's time, and a broken file its
+    time still (its decode fails later, in the workers, and is reported)."""
+    image = np.random.default_rng(0).integers(0, 256, (3360, 400), dtype=np.uint8)
+    good = tmp_path / "sensor_data" / "radar" / "polar" / f"{END_NS}.png"
+    write_gray_png(good, image)
+    reader = MulranReader(tmp_path, strict=True)
+    assert reader.scan_time(good) == reader.read_scan(good).timestamp
+    broken = good.with_name(f"{END_NS + 250_000_000}.png")
+    broken.write_bytes(good.read_bytes()[:300])
+    assert reader.scan_time(broken) == pytest.approx(reader.scan_time(good) + 0.25, abs=1e-6)

@@ -173,8 +173,10 @@ class SequenceReader(abc.ABC):
         """The scan's timestamp (middle azimuth) as cheaply as the format allows.
 
         Used to order scans against IMU samples before any scan is decoded (so
-        that decoding can run in parallel workers). Readers whose file names
-        carry a stamp override this; the default decodes the file.
+        that decoding can run in parallel workers), so it must be exactly the
+        decoded scan's ``timestamp``. Readers whose file names carry that
+        stamp override this (Boreas, MulRan); the default decodes the file
+        (Oxford names a scan by its first azimuth, not its middle one).
         """
         return self.read_scan(path).timestamp
 

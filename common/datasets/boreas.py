@@ -125,6 +125,11 @@ class BoreasReader(SequenceReader):
     def read_scan(self, path: Path) -> RadarScan:
         return read_navtech_scan(path, geometry_at(stamp_of(path)), "Boreas")
 
+    def scan_time(self, path: Path) -> float:
+        """The file name: Boreas names a scan by the stamp of its middle
+        azimuth (row 199), the library's scan time, so no decode is needed."""
+        return stamp_of(path) / 1e6
+
     def imu(self) -> ImuSeries | None:
         """``applanix/imu_raw.csv`` if present (the raw sensor), else ``imu.csv``."""
         raw = self.root / "applanix" / "imu_raw.csv"

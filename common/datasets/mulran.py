@@ -45,10 +45,14 @@ POSE_COLUMNS = ("t_ns",) + tuple(f"T{r}{c}" for r in range(3) for c in range(4))
 _MIDDLE = MULRAN.n_azimuths // 2 - 1
 
 
+def azimuth_time(end_ns: int, i: int) -> float:
+    """Time of azimuth ``i`` of a sweep stamped ``end_ns`` at its end."""
+    return (end_ns - (MULRAN.n_azimuths - 1 - i) * MULRAN_AZIMUTH_PERIOD_NS) / 10**9
+
+
 def sweep_times(end_ns: int) -> tuple[float, NDArray[np.float64]]:
     """(scan time, per-azimuth times) of a sweep stamped ``end_ns`` at its end."""
-    n = MULRAN.n_azimuths
-    times = np.array([(end_ns - (n - 1 - i) * MULRAN_AZIMUTH_PERIOD_NS) / 10**9 for i in range(n)])
+    times = np.array([azimuth_time(end_ns, i) for i in range(MULRAN.n_azimuths)])
     return float(times[_MIDDLE]), times
 
 
@@ -137,6 +141,11 @@ class MulranReader(SequenceReader):
             range_offset=self.geometry.range_offset,
             source=str(path),
         )
+
+    def scan_time(self, path: Path) -> float:
+        """From the file name (the sweep's end stamp): MulRan's azimuths are
+        evenly spaced, so the middle one's time needs no decode."""
+        return azimuth_time(stamp_of(path), _MIDDLE)
 
     def imu(self) -> ImuSeries | None:
         path = self.root / "sensor_data" / "xsens_imu.csv"
