@@ -36,7 +36,7 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def refined_run(drive: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    assert main(["run", str(drive), "--preset", "refined", "--out", str(out)]) == 0
+    assert main(["run", str(drive), "--out", str(out)]) == 0  # the default preset
     return out
 
 
@@ -86,6 +86,35 @@ def test_ablation_keeps_the_papers_ordering(drive: Path) -> None:
     # the gyro bias helps the rotation, and the tuned bias is the simulator's
     assert r[7] < r[6] and r[5] < r[4]
     assert bias == pytest.approx(SimConfig().imu.gyro_bias, abs=5e-4)
+
+
+def test_default_fusion_beats_its_own_sensors_and_the_baseline(drive: Path, refined_run: Path) -> None:
+    """The issue's relative test: the default preset's fused drift is below,
+    on both numbers, IMU dead reckoning, the radar alone (its own rotation,
+    no IMU, no filter) and the gyro + radar baseline (no filter)."""
+    import dataclasses
+
+    from fdrio.baselines.dead_reckoning import run_dead_reckoning
+    from fdrio.baselines.gyro_radar import run_gyro_radar
+    from fdrio.evaluation.kitti import evaluate_trajectory
+    from fdrio.pipeline import run_offline
+    from fdrio.presets import DEFAULT_PRESET
+
+    doc = json.loads((refined_run / "metrics.json").read_text())
+    fused = (doc["translation_error_percent"], doc["rotation_error_deg_per_100m"])
+    reader = open_sequence(drive)
+    gt = reader.ground_truth()
+    radar_only = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    radar_only.kalman = dataclasses.replace(radar_only.kalman, enabled=False, use_imu=False)
+    others = {
+        "IMU dead reckoning": run_dead_reckoning(open_sequence(drive)).poses,
+        "radar only": run_offline(open_sequence(drive), radar_only, progress=False).trajectory,
+        "gyro + radar baseline": run_gyro_radar(open_sequence(drive)).poses,
+    }
+    for name, poses in others.items():
+        metrics = evaluate_trajectory(gt, poses, step=4, name=name)
+        assert fused[0] < metrics.translation_error_percent, name
+        assert fused[1] < metrics.rotation_error_deg_per_100m, name
 
 
 def test_static_gyro_bias_needs_a_standstill() -> None:

@@ -9,6 +9,7 @@ must be counted, not crash a service.
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,6 +23,7 @@ from fdrio.config import load_config
 from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
 from fdrio.datasets.registry import open_sequence, writer_for
 from fdrio.pipeline import run_offline
+from fdrio.presets import DEFAULT_PRESET
 from fdrio.cli.service import SERVICES
 from fdrio.mcaplog import read_poses
 from fdrio.services import fusion, radar_odometry
@@ -32,6 +34,7 @@ T0 = 1628170440.0  # old Boreas firmware: 0.0596 m bins
 N_SCANS, N_AZ, N_BINS = 10, 400, 3360
 SPEED, YAW_RATE = 5.0, 0.1
 CONFIG_TOML = """
+preset = "{preset}"
 [radar]
 image_size = 128
 [stream]
@@ -94,11 +97,16 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return simulate_sequence(config, tmp_path_factory.mktemp("sim"), "boreas", progress=False)
 
 
+def _config_file(folder: Path, preset: str) -> Path:
+    path = folder / f"{preset}.toml"
+    path.write_text(CONFIG_TOML.format(preset=preset))
+    return path
+
+
 @pytest.fixture(scope="module")
 def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
-    path.write_text(CONFIG_TOML)
-    return path
+    """The default preset (what every command runs), small images for speed."""
+    return _config_file(tmp_path_factory.mktemp("cfg"), DEFAULT_PRESET)
 
 
 def _raw_messages(mcap: Path, *keys: str) -> list[m.Message]:
@@ -111,18 +119,21 @@ def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
     config = load_config(config_path)
     for key, value in stream.items():
         setattr(config.stream, key, value)
-    result = launch(sequence, tmp_path / "out", config, config_path=config_path, timeout=120)
+    result = launch(sequence, tmp_path / "out", config, config_path=config_path, timeout=float(os.environ.get("FDRIO_TEST_LAUNCH_TIMEOUT", 120)))
     logs = {n: p.read_text()[-2000:] for n, p in result.logs.items() if p.exists()}
     assert result.ok, f"{result.failure}\n{logs}"
     return config, result
 
 
-@pytest.mark.parametrize("which", ["sequence", pytest.param("simulated", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    ("which", "preset"),
+    [("sequence", DEFAULT_PRESET), ("sequence", "paper"), pytest.param("simulated", DEFAULT_PRESET, marks=pytest.mark.slow)],
+)
 def test_streamed_run_equals_the_offline_run(
-    which: str, request: pytest.FixtureRequest, tmp_path: Path, config_path: Path
+    which: str, preset: str, request: pytest.FixtureRequest, tmp_path: Path
 ) -> None:
     sequence = request.getfixturevalue(which)
-    config, result = _launch(sequence, tmp_path, config_path)
+    config, result = _launch(sequence, tmp_path, _config_file(tmp_path, preset))
     keys = m.Keys("test")
     offline = run_offline(open_sequence(sequence), config, workers=1, progress=False)
     imu = _raw_messages(result.mcap, keys.imu)
@@ -134,6 +145,10 @@ def test_streamed_run_equals_the_offline_run(
     assert [s.seq for s in imu] == list(range(offline.n_imu))
     assert [p.seq for p in poses] == list(range(offline.n_scans + offline.n_imu))
     assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == n_scans - 1
+    # the default preset turns the pairs by the gyro (the IMU is clipped to the
+    # radar span, so the first and the last pair lack a sample beyond them)
+    expected = "gyro" if config.radar.gyro_prior else "radar"
+    assert [o.rotation_source for o in odom if o.kind == "measurement"][1:-1] == [expected] * (n_scans - 3)
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses
@@ -274,7 +289,7 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
                 k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times,
                 scan.range_resolution, scan.range_offset,
             ))
-        control.put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
+        bus.publisher(bus.keys.eos, control=True).put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
         done = _eos_of(box, "radar_odometry", timeout=60)
         assert done.counts == {"odom": 2, "dropped": 0, "rejected": 1}
     finally:
@@ -295,7 +310,9 @@ def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence
     def run_replay() -> None:
         try:
             settings = loopback(port, hub=False)
-            replay.run(load_config(config_path), settings, sequence, wait_for=("radar_odometry",), stop=threading.Event())
+            config = load_config(config_path)
+            config.stream.peer_timeout_s = 1.0  # how long the replay waits for a consumer to come back
+            replay.run(config, settings, sequence, wait_for=("radar_odometry",), stop=threading.Event())
         except BusError as err:
             errors.append(err)
 

@@ -53,6 +53,20 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
   vehicle does not turn, whatever the gyro says; with ``estimate_gyro_bias``
   this makes the bias observable at every stop from the gyro alone, instead
   of from the moving radar's yaw, which motion distortion biases.
+* ``radar_mean_velocity``: a registration measures the displacement over its
+  pair, so its velocity is the pair's MEAN; under the constant-acceleration
+  model that is the velocity half a pair before the later scan, ``v - a
+  dt/2`` (``H`` gets ``-dt/2`` on the accelerations), in the mid-pair frame
+  (the chord turned by half the pair's turn). Taken as the velocity at the
+  later scan, as the paper does, every speed-up reads too slow and every
+  braking too fast: a lag of ``dt/2`` that the KITTI segments see as drift.
+* a pair turned by the gyro (``yaw_measured=False``) fuses only (vx, vy):
+  its ``wz`` is the gyro's own turn and must not be counted twice.
+* ``stationary_hold``: the zero-rate update is held at every IMU sample for
+  as long as the vehicle stands (from a radar pair that says so until the
+  next that does not, or until the IMU itself sees the start, see
+  :mod:`fdrio.fusion.stillness`), so the bias becomes the mean gyro of the
+  whole stop rather than a few samples at the scan instants.
 * ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
   (``dvx/dt = ax + wz vy``, ``dvy/dt = ay - wz vx``); an accelerometer in a
   turn measures the centripetal acceleration, which the paper's model would
@@ -67,6 +81,7 @@ from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
 from ..config import KalmanConfig
+from .stillness import StillnessWatch
 
 FloatArray = NDArray[np.float64]
 
@@ -112,8 +127,12 @@ class FusionFilter:
         self._time = t0
         self._quality_sum = 0.0
         self._quality_count = 0
-        #: the last radar measurement said "standing still" (stationary_hold)
+        #: the last radar measurement said "standing still" (stationary_hold),
+        #: and the IMU has not seen the vehicle start since
         self._stationary = False
+        self._watch = StillnessWatch()
+        #: when the IMU last saw a standing vehicle start (-inf: never)
+        self._moved_at = float("-inf")
         self._q_cache: tuple[float, FloatArray] | None = None
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
@@ -159,9 +178,13 @@ class FusionFilter:
     def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:
         """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame);
         while the vehicle stands still (``stationary_hold``) the zero yaw rate
-        is measured with it."""
+        is measured with it, until the radar or the IMU itself
+        (:class:`~fdrio.fusion.stillness.StillnessWatch`) sees it move."""
         self._predict_to(t)
         gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
+        if self._stationary and self._watch.moved(wz, ax, ay):
+            self._stationary = False  # the IMU saw the start before the radar could
+            self._moved_at = float(t)
         if self._stationary:
             self._kf.update(np.array([[gyro], [ax], [ay], [0.0]]), R=self._r_imu_still, H=self._h_imu_still)
         else:
@@ -187,7 +210,10 @@ class FusionFilter:
             h[:2] = self._mean_velocity_rows(0.5 * pair_dt)
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
-        still = bool(np.hypot(vx, vy) < self._config.stationary_speed)
+        # a pair that began before the IMU saw the vehicle start is not a stop
+        still = bool(np.hypot(vx, vy) < self._config.stationary_speed) and t - pair_dt >= self._moved_at
+        if still and self._config.stationary_hold and not self._stationary:
+            self._watch.reset()
         self._stationary = still and self._config.stationary_hold
         if still:
             self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)

@@ -1,0 +1,52 @@
+"""fdrio run's registration in worker processes (runs of scans, the seam's
+partner decoded twice) gives exactly the serial result, bad scans included."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fdrio.config import FdrioConfig
+from fdrio.datasets.registry import open_sequence
+from fdrio.pipeline import run_offline
+from fdrio.pipeline.registration import RUN_LENGTH
+from fdrio.presets import DEFAULT_PRESET, apply_preset
+
+
+def _poses(result) -> np.ndarray:
+    traj = result.trajectory
+    return np.c_[traj.t, traj.x, traj.y, traj.yaw]
+
+
+@pytest.fixture(scope="module")
+def damaged_drive(short_drives: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The Boreas drive with one scan truncated just after a run seam."""
+    root = tmp_path_factory.mktemp("damaged") / short_drives["boreas"].name
+    shutil.copytree(short_drives["boreas"], root)
+    victim = sorted((root / "radar").glob("*.png"))[RUN_LENGTH]
+    victim.write_bytes(victim.read_bytes()[:500])
+    return root
+
+
+@pytest.mark.parametrize("layout", ["boreas", "mulran"])
+def test_workers_reproduce_the_serial_run(short_drives: dict[str, Path], layout: str) -> None:
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    serial = run_offline(open_sequence(short_drives[layout]), config, workers=1, progress=False)
+    parallel = run_offline(open_sequence(short_drives[layout]), config, workers=2, progress=False)
+    assert serial.n_scans > 2 * RUN_LENGTH  # several runs, so seams are crossed
+    assert [m.t for m in parallel.measurements] == [m.t for m in serial.measurements]
+    np.testing.assert_allclose(_poses(parallel), _poses(serial), rtol=0, atol=1e-9)
+
+
+def test_a_bad_scan_at_a_seam_is_skipped_the_same_way(damaged_drive: Path) -> None:
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    serial = run_offline(open_sequence(damaged_drive), config, workers=1, progress=False)
+    parallel = run_offline(open_sequence(damaged_drive), config, workers=2, progress=False)
+    assert serial.report.skipped == parallel.report.skipped == 1
+    assert "radar" in serial.report.problems[0]
+    # the scan after the bad one is registered against the one before it
+    assert len(serial.measurements) == serial.n_scans - 2
+    np.testing.assert_allclose(_poses(parallel), _poses(serial), rtol=0, atol=1e-9)
