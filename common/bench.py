@@ -30,10 +30,11 @@ from typing import Callable
 
 import numpy as np
 
-from .config import FdrioConfig, KalmanConfig, RadarConfig
+from .config import FdrioConfig, RadarConfig
 from .datasets.base import RadarScan
 from .datasets.constants import OXFORD
-from .radar.odometry import RadarFrontEnd, refined_radar_config
+from .presets import DEFAULT_PRESET, apply_preset
+from .radar.odometry import RadarFrontEnd
 
 #: simulated scans used when no real data is there (consecutive, one drive)
 _SIM_SCANS = 3
@@ -125,17 +126,23 @@ def bench_scans() -> tuple[list[RadarScan], str]:
 
 
 def radar_configs() -> dict[str, RadarConfig]:
-    """The two configurations every table compares."""
-    return {"paper": RadarConfig(), "refined": refined_radar_config()}
+    """The configurations every table compares: the paper's, and the default
+    preset's front end with and without the gyro's turn (the no-IMU fallback)."""
+    default = apply_preset(FdrioConfig(), DEFAULT_PRESET).radar
+    return {"paper": RadarConfig(), f"{DEFAULT_PRESET}, no IMU": dataclasses.replace(default, gyro_prior=False),
+            f"{DEFAULT_PRESET}, gyro turn": default}
 
 
 def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: float = OXFORD.cart_resolution) -> list[Timing]:
     """Per-stage times of the radar front end, per configuration: polar->cart,
-    prepare (windowed FFTs, rotation signature, search images), rotation,
-    translation, register (what a pair costs: rotation + translation, except
-    that with the angle search the translation peak comes from the search's
-    own trials) and the total per scan (polar->cart + prepare + register).
-    Repetitions cycle through the consecutive pairs of ``scans``."""
+    prepare (windowed FFT; the rotation signature and search images where the
+    radar's own rotation step needs them), rotation, translation, register
+    (what a pair costs: rotation + translation, except that with the angle
+    search the translation peak comes from the search's own trials, and with
+    the gyro's turn there is no rotation step) and the total per scan
+    (polar->cart + prepare + register). Repetitions cycle through the
+    consecutive pairs of ``scans``; the gyro's turn is the radar's own angle
+    of the pair, which costs the same as any other."""
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
     if scans is None:
@@ -145,19 +152,21 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
     out: list[Timing] = []
     for name, config in radar_configs().items():
         front_end = RadarFrontEnd(config, resolution)
+        rotation = not config.gyro_prior
         prepared = [front_end.prepare(s) for s in scans]
         pairs = list(zip(prepared, prepared[1:]))
         turned = [(a, b, front_end.rotation(a, b)[0]) for a, b in pairs]
         scan_it, prepared_it, pair_it, turned_it = (itertools.cycle(x) for x in (scans, prepared, pairs, turned))
         stages = {
             "polar->cart": lambda: front_end.cartesian(next(scan_it)),
-            "prepare": lambda: front_end.prepare_image(next(prepared_it).image, 0.0, 0.0),
-            "rotation": lambda: front_end.rotation(*next(pair_it)),
+            "prepare": lambda: front_end.prepare_image(next(prepared_it).image, 0.0, 0.0, rotation=rotation),
+            "rotation": (lambda: front_end.rotation(*next(pair_it))) if rotation else None,
             "translation": lambda: front_end.translation(*next(turned_it)),
-            "register": lambda: front_end.register(*next(pair_it)),
+            "register": (lambda: front_end.register(*next(pair_it))) if rotation else (lambda: front_end.register(*next(turned_it))),
         }
-        timed = {stage: Timing("radar", name, stage, *_timed(fn, repeats)) for stage, fn in stages.items()}
-        out.extend(timed.values())
+        timed = {stage: Timing("radar", name, stage, *_timed(fn, repeats)) for stage, fn in stages.items() if fn is not None}
+        timed.setdefault("rotation", Timing("radar", name, "rotation", (0.0,) * repeats, (0.0,) * repeats))
+        out.extend(timed[stage] for stage in stages)
         per_scan = [timed[s] for s in ("polar->cart", "prepare", "register")]
         total_wall = tuple(np.sum([t.wall_ms for t in per_scan], axis=0))
         total_cpu = tuple(np.sum([t.cpu_ms for t in per_scan], axis=0))
@@ -189,15 +198,14 @@ def bench_loading(repeats: int) -> list[Timing]:
 
 def bench_kf(repeats: int) -> list[Timing]:
     """Kalman filter cost per IMU sample and per radar update (each includes
-    its predict step), for the paper's filter and the one that estimates the
-    gyro bias."""
+    its predict step), for the paper's filter and the default preset's."""
     from .fusion.kf import FusionFilter
 
     rng = np.random.default_rng(0)
     imu = rng.normal(0.0, 0.1, (_KF_SAMPLES, 3))
     out = []
-    for name, config in (("paper", KalmanConfig()), ("refined", dataclasses.replace(KalmanConfig(), estimate_gyro_bias=True))):
-        kf = FusionFilter(config, 0.0)
+    for name in ("paper", DEFAULT_PRESET):
+        kf = FusionFilter(apply_preset(FdrioConfig(), name).kalman, 0.0)
         clock = iter(range(1, 10**9))
 
         def imu_run() -> None:
@@ -206,36 +214,63 @@ def bench_kf(repeats: int) -> list[Timing]:
 
         def radar_run() -> None:
             for _ in range(_KF_SAMPLES):
-                kf.process_radar(next(clock) * 0.005, 5.0, 0.0, 0.01, 0.3)
+                kf.process_radar(next(clock) * 0.005, 5.0, 0.0, 0.01, 0.3, pair_dt=0.25)
 
         out.append(Timing("kf", name, "per IMU sample", *_timed(imu_run, repeats, _KF_SAMPLES)))
         out.append(Timing("kf", name, "per radar update", *_timed(radar_run, repeats, _KF_SAMPLES)))
     return out
 
 
-def bench_sequence(path: Path, workers: int = 1) -> list[dict]:
-    """End to end: ``run_offline`` once per preset on a sequence folder (loading
-    included); scans per second of wall time and the stage sums it reports."""
+def _decode_only(paths: list[Path]) -> None:
+    import cv2
+
+    for path in paths:
+        cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+
+
+def decode_rate(paths: list[Path], workers: int) -> float:
+    """Scans per second that ``workers`` processes reach doing nothing but
+    ``cv2.imread`` on ``paths`` (each its contiguous share): the floor of
+    loading, against which a whole run is measured."""
+    import multiprocessing
+
+    shares = [paths[i::workers] for i in range(workers)]
+    start = time.perf_counter()
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        pool.map(_decode_only, shares)
+    return len(paths) / (time.perf_counter() - start)
+
+
+def bench_sequence(path: Path, workers: int | None = None) -> list[dict]:
+    """End to end: ``run_offline`` on a sequence folder (loading included),
+    for the default preset with ``workers`` processes (default: one per
+    CPU, as ``fdrio run``) and with one, and for the paper's preset with one
+    (as the paper times it: one thread); scans per second of wall time, the
+    stage sums it reports, and beside it the decode-only rate of the same
+    scans with the same number of processes."""
     from .datasets.registry import open_sequence
     from .pipeline import run_offline
-    from .presets import apply_preset
 
+    workers = workers or os.cpu_count() or 1
     rows = []
-    for preset in ("paper", "refined"):
+    for preset, n in dict.fromkeys(((DEFAULT_PRESET, workers), (DEFAULT_PRESET, 1), ("paper", 1))):
         reader = open_sequence(path)
         cpu0 = time.process_time()
-        result = run_offline(reader, apply_preset(FdrioConfig(), preset), workers=workers, progress=False)
-        cpu = time.process_time() - cpu0 if workers == 1 else float("nan")  # worker processes' CPU is not ours
+        result = run_offline(reader, apply_preset(FdrioConfig(), preset), workers=n, progress=False)
+        cpu = time.process_time() - cpu0 if n == 1 else float("nan")  # worker processes' CPU is not ours
+        floor = decode_rate(reader.scan_paths(), n)
         times = result.times
         rows.append(
             {
                 "config": preset,
                 "sequence": str(path),
-                "workers": workers,
+                "workers": n,
                 "scans": result.n_scans,
                 "imu_samples": result.n_imu,
                 "wall_s": times.wall,
                 "scans_per_s": result.radar_hz,
+                "decode_only_scans_per_s": floor,
+                "fraction_of_decode_floor": result.radar_hz / floor if floor > 0 else float("nan"),
                 "ms_per_scan": 1e3 * times.wall / result.n_scans if result.n_scans else float("nan"),
                 "cpu_ms_per_scan": 1e3 * cpu / result.n_scans if result.n_scans else float("nan"),
                 "load_and_prepare_s": times.load_and_prepare,
@@ -246,16 +281,23 @@ def bench_sequence(path: Path, workers: int = 1) -> list[dict]:
     return rows
 
 
-def run_benchmarks(repeats: int, sequence: Path | None = None, workers: int = 1) -> dict:
-    """Everything ``fdrio bench`` reports, as one JSON-ready document."""
+def run_benchmarks(
+    repeats: int, sequence: Path | None = None, workers: int | None = None, stream: bool = False, live_seconds: float = 30.0
+) -> dict:
+    """Everything ``fdrio bench`` reports, as one JSON-ready document
+    (``stream``: also ``fdrio up`` on ``sequence``, see :mod:`fdrio.stream_bench`)."""
+    from .stream_bench import bench_stream
+
     scans, source = bench_scans()
     timings = bench_radar(repeats, scans) + bench_loading(repeats) + bench_kf(repeats)
+    default = apply_preset(FdrioConfig(), DEFAULT_PRESET)
     return {
         "machine": machine(),
         "radar_scans": source,
         "repeats": repeats,
         "stages": [t.row() for t in timings],
         "sequence": bench_sequence(sequence, workers) if sequence is not None else [],
+        "stream": bench_stream(sequence, default, live_seconds) if stream and sequence is not None else {},
     }
 
 
@@ -286,10 +328,20 @@ def markdown(report: dict) -> str:
             lines.append(f"| {stage} | {' | '.join(cells)} |")
     if report["sequence"]:
         lines += ["", f"## End to end (run_offline, {report['sequence'][0]['sequence']})", "",
-                  "| config | workers | scans | wall s | scans/s | ms/scan | CPU ms/scan |", "|---|---|---|---|---|---|---|"]
+                  "| config | scans | wall s | scans/s | decode-only scans/s | ratio | ms/scan | CPU ms/scan |",
+                  "|---|---|---|---|---|---|---|---|"]
         for r in report["sequence"]:
             lines.append(
-                f"| {r['config']} | {r['workers']} | {r['scans']} | {r['wall_s']:.2f} | {r['scans_per_s']:.2f} "
+                f"| {r['config']}, {r['workers']} process{'es' if r['workers'] > 1 else ''} | {r['scans']} "
+                f"| {r['wall_s']:.2f} | {r['scans_per_s']:.2f} "
+                f"| {r['decode_only_scans_per_s']:.1f} | {r['fraction_of_decode_floor']:.2f} "
                 f"| {r['ms_per_scan']:.1f} | {r['cpu_ms_per_scan']:.1f} |"
             )
+    if report.get("stream"):
+        st = report["stream"]
+        lines += ["", f"## Streaming (fdrio up, four processes, {DEFAULT_PRESET} preset, {st['workers']} odometry workers)", "",
+                  "| run | scans | figure |", "|---|---|---|",
+                  f"| lossless, --rate 0 (whole sequence) | {st['lossless_scans']} | {st['lossless_scans_per_s']:.1f} scans/s |",
+                  f"| live, real time (first {st['live_seconds']:.0f} s) | {st['live_scans_with_pose']} of {st['live_scans']} "
+                  f"| scan in to pose out p50 {st['live_latency_ms_p50']:.1f} ms, p99 {st['live_latency_ms_p99']:.1f} ms |"]
     return "\n".join(lines) + "\n"

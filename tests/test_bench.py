@@ -5,15 +5,18 @@ itself, never to a test)."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
 import pytest
 
+from fdrio.bench import radar_configs
 from fdrio.cli import main
+from fdrio.presets import DEFAULT_PRESET
 
 RADAR_STAGES = ("polar->cart", "prepare", "rotation", "translation", "register", "total per scan")
-NUMBER = r"\d+(\.\d+)?(e-?\d+)?"
+NUMBER = r"\d+(\.\d+)?(e[-+]?\d+)?"
 
 
 def table_rows(text: str, title: str) -> dict[str, list[str]]:
@@ -43,21 +46,26 @@ def test_bench_prints_every_table_and_writes_json(tmp_path: Path, capsys, oxford
 
     radar = table_rows(text, "Radar front end, ms per scan")
     assert tuple(radar) == RADAR_STAGES
-    assert all(len(cells) == 6 and all_numbers(cells) for cells in radar.values())  # paper and refined
+    # paper, and the default preset without an IMU and with the gyro's turn
+    assert all(len(cells) == 9 and all_numbers(cells) for cells in radar.values())
     loading = table_rows(text, "Loading, ms per scan")
     assert {"PNG decode, Boreas (simulated scan)", "PNG decode, Oxford (real scan)"} <= set(loading)
     kf = table_rows(text, "Kalman filter, ms per call")
     assert set(kf) == {"per IMU sample", "per radar update"}
     end_to_end = table_rows(text, f"End to end (run_offline, {oxford_tiny})")
-    assert set(end_to_end) == {"paper", "refined"}
-    assert all(cells[1] == "6" for cells in end_to_end.values())  # six scans
+    workers = os.cpu_count() or 1
+    every_core = f"{DEFAULT_PRESET}, {workers} processes" if workers > 1 else f"{DEFAULT_PRESET}, 1 process"
+    assert set(end_to_end) == {every_core, f"{DEFAULT_PRESET}, 1 process", "paper, 1 process"}
+    assert all(cells[0] == "6" and all_numbers(cells[1:]) for cells in end_to_end.values())  # six scans, and figures
 
     report = json.loads(out.read_text())
     assert report["machine"]["cores"] >= 1 and report["repeats"] == 1
     stages = {(r["group"], r["config"], r["stage"]) for r in report["stages"]}
-    assert {("radar", c, s) for c in ("paper", "refined") for s in RADAR_STAGES} <= stages
+    assert {("radar", c, s) for c in radar_configs() for s in RADAR_STAGES} <= stages
     assert all(r["ms_min"] <= r["ms_median"] and r["repeats"] == 1 for r in report["stages"])
-    assert [r["config"] for r in report["sequence"]] == ["paper", "refined"]
+    assert [(r["config"], r["workers"]) for r in report["sequence"]][-2:] == [(DEFAULT_PRESET, 1), ("paper", 1)]
+    assert report["sequence"][0]["workers"] == workers
+    assert all(r["decode_only_scans_per_s"] > 0 for r in report["sequence"])
 
 
 def test_bench_falls_back_to_simulated_scans(tmp_path: Path, capsys, monkeypatch):
