@@ -7,17 +7,32 @@ times, ``source = "radar"``).
 
 The order buffer (:class:`fdrio.pipeline.ordering.EventOrder`) restores the
 offline event order after the radar branch's latency; see that module.
+
+Faults. Each stream's sequence numbers show what never arrived
+(:class:`fdrio.pipeline.gaps.SequenceGaps`): the status counts ``scans_lost``,
+``imu_lost`` and ``radar_gap_ms`` (sensor time run on the IMU alone across
+those gaps; ``radar_gap_max_ms`` the longest), and duplicates are skipped. A
+restarted fusion recalls its previous life's last state, pose and status from
+the bus (:meth:`fdrio.bus.Bus.recall`; the logger holds them) and goes on from
+there instead of from the initial pose. In lossless mode, an upstream service
+whose liveliness token stays away longer than ``stream.peer_timeout_s`` ends
+the run cleanly (end of stream sent, exit 0); live mode waits for it.
 """
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
-from fdrio.bus import Bus, BusSettings, ServiceStats, stop_on_signals
+import numpy as np
+
+from fdrio.bus import Bus, BusSettings, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, decode
+from fdrio.fusion.kf import FusionFilter
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, Status, decode
 from fdrio.pipeline import FusedState, Fusion, ImuEvent
+from fdrio.pipeline.gaps import Gap, SequenceGaps
 from fdrio.pipeline.ordering import EventOrder, measurement_from
 
 
@@ -28,15 +43,23 @@ class _Publisher:
         self.state = bus.publisher(bus.keys.state)
         self.pose = bus.publisher(bus.keys.pose)
 
-    def put(self, fused: FusedState | None) -> None:
+    def put(self, fused: FusedState | None, kf: FusionFilter | None, imu: SequenceGaps, radar: SequenceGaps) -> None:
+        """``kf``: the filter right after the event, for the state's covariance and gyro bias;
+        ``imu``, ``radar``: how far each stream has been fused (for a restart)."""
         if fused is None:
             return
-        self.state.put(State(self.state.sent, fused.t, fused.state, fused.source))
+        covariance, bias = (kf.covariance, kf.gyro_bias) if kf is not None else (np.zeros((0, 0)), 0.0)
+        self.state.put(State(
+            self.state.sent, fused.t, fused.state, fused.source, covariance, bias,
+            imu.last_seq, radar.last_seq, radar.last_t or 0.0,
+        ))
         self.pose.put(Pose(self.pose.sent, fused.t, *fused.pose, fused.source))
 
 
 #: the services whose end-of-stream markers end the fusion's input
 UPSTREAM = frozenset({"replay", "radar_odometry"})
+#: seconds between two tries to join a run whose data arrive without an init
+CATCH_UP_RETRY_S = 2.0
 
 
 class _Fuser:
@@ -50,71 +73,163 @@ class _Fuser:
         self.ended: set[str] = set()
         self.early: list[Imu | OdomRadar] = []
         self.last_t = float("-inf")
+        self.imu = SequenceGaps("imu")
+        self.radar = SequenceGaps("radar")
+        #: what the replay says it sent (its end of stream), for the losses at the end
+        self.sent: dict[str, int] = {}
 
     @property
     def done(self) -> bool:
         return UPSTREAM <= self.ended
 
-    def receive(self, payload: bytes) -> None:
+    def receive(self, key: str, payload: bytes) -> None:
         try:
-            message = decode(payload)
+            message = decode(payload, key)
         except MessageError:
             self.stats.add("rejected")
             return
         self.stats.add("in")
         if isinstance(message, Init) and self.fusion is None:
-            self.fusion = Fusion(self.config, message.t, (message.x, message.y, message.yaw))
+            self.fusion = Fusion(self.config, message.t, (message.x, message.y, message.yaw), history=False)
+            self.imu, self.radar = SequenceGaps("imu", -1, message.t), SequenceGaps("radar", -1, message.t)
             self.stats.state = "running"
         elif isinstance(message, (Imu, OdomRadar)):
             self.early.append(message)
         elif isinstance(message, Eos):
             self.ended.add(message.source)
+            if message.source == "replay":
+                self.sent = message.counts
 
-    def apply_ready(self) -> None:
-        """Fuse whatever the order allows (everything once both streams ended)."""
+    def resume(self, init: Init, state: State, pose: Pose, status: Status | None) -> None:
+        """Go on where this service's previous life stopped: from its last
+        published state and pose (the pose's time, where the two differ by
+        the one event the crash cut short), with its counters."""
+        for name, value in (status.counts if status is not None else {}).items():
+            self.stats.set(name, value)
+        self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
+        covariance = state.covariance if state.covariance.shape == (5, 5) else None
+        self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance)
+        self.last_t = pose.t
+        self.imu = SequenceGaps("imu", state.imu_seq, pose.t)
+        self.radar = SequenceGaps("radar", state.radar_seq, state.radar_t)
+        self.out.state.sent = self.out.pose.sent = max(state.seq, pose.seq) + 1
+        self.stats.add("resumed")
+        self.stats.state = "running"
+
+    def _count(self, gap: Gap | None) -> None:
+        if gap is None:
+            return
+        if gap.stream == "imu":
+            self.stats.add("imu_lost", gap.lost)
+            return
+        milliseconds = round(1000.0 * gap.seconds)
+        self.stats.add("scans_lost", gap.lost)
+        self.stats.add("radar_gap_ms", milliseconds)
+        self.stats.set("radar_gap_max_ms", max(milliseconds, self.stats.counts.get("radar_gap_max_ms", 0)))
+
+    def count_tail(self) -> None:
+        """At the end: the scans and samples after the last ones fused never
+        came (lost while this service restarted, say): count them too."""
+        for stream, total in ((self.imu, self.sent.get("imu")), (self.radar, self.sent.get("scan"))):
+            if total is not None and total > stream.last_seq + 1:
+                self._count(Gap(stream.stream, stream.last_seq + 1, total - stream.last_seq - 1,
+                                stream.last_t or self.last_t, max(self.last_t, stream.last_t or self.last_t)))
+
+    def apply_ready(self, flush: bool = False) -> None:
+        """Fuse whatever the order allows (everything once both streams
+        ended, or when ``flush``: an upstream is gone for good)."""
         if self.fusion is None:
             return  # nothing is fused before the initial pose
         for message in self.early:
             self.order.add(message)
         self.early.clear()
-        for message, held_s in self.order.ready(flush=self.done):
+        for message, held_s in self.order.ready(flush=flush or self.done):
             self.stats.latency(held_s)
+            stream = self.imu if isinstance(message, Imu) else self.radar
+            if stream.is_duplicate(message.seq):  # resent by a restarted replay
+                self.stats.add("duplicate")
+                continue
             if message.t < self.last_t:  # live mode: came after a later event went on without it
                 self.stats.add("late")
                 continue
+            self._count(stream.use(message.seq, message.t))
             self.last_t = message.t
             if isinstance(message, Imu):
                 event = ImuEvent(message.seq, message.t, message.wz, message.ax, message.ay, message.radar_before)
-                self.out.put(self.fusion.on_imu(event))
+                fused = self.fusion.on_imu(event)
             else:
-                self.out.put(self.fusion.on_radar(message.t, measurement_from(message)))
+                fused = self.fusion.on_radar(message.t, measurement_from(message))
+            self.out.put(fused, self.fusion.filter, self.imu, self.radar)
         self.stats.set("out", self.out.pose.sent)
         self.stats.set("forced", self.order.forced)
+        self.stats.set("scan_seq", self.radar.last_seq)  # the replay's credit: how far the fusion has got
 
     def counts(self) -> dict[str, int]:
         counts = {"state": self.out.state.sent, "pose": self.out.pose.sent, "forced": self.order.forced}
-        counts.update({name: self.stats.counts.get(name, 0) for name in ("rejected", "late")})
+        names = ("rejected", "late", "duplicate", "scans_lost", "imu_lost", "radar_gap_ms", "resumed", "peers_lost")
+        counts.update({name: self.stats.counts.get(name, 0) for name in names})
         return counts
+
+
+def _resume_point(bus: Bus) -> tuple[Init, State, Pose, Status | None] | None:
+    """What a restarted fusion goes on from: the run's init and this
+    service's last state and pose (finite ones), and its last status."""
+    init, state, pose = (bus.recall_message(key) for key in (bus.keys.init, bus.keys.state, bus.keys.pose))
+    if not (isinstance(init, Init) and isinstance(state, State) and isinstance(pose, Pose)):
+        return None
+    if not (np.isfinite(state.state).all() and np.isfinite([pose.t, pose.x, pose.y, pose.yaw]).all()):
+        return None
+    status = bus.recall_message(bus.keys.status("fusion"))
+    return init, state, pose, status if isinstance(status, Status) else None
+
+
+def _catch_up(bus: Bus, fuser: _Fuser) -> None:
+    """Join a run in progress from the bus's memory: go on from this
+    service's last state (a restart), else start from the run's init (it
+    came before this service); and take the end-of-stream markers already
+    sent. Nothing when no run is under way."""
+    if (point := _resume_point(bus)) is not None:
+        fuser.resume(*point)
+    elif (init := bus.recall(bus.keys.init)) is not None:
+        fuser.receive(bus.keys.init, init)
+    if fuser.fusion is not None:
+        for eos in bus.recall_all(bus.keys.eos):
+            fuser.receive(bus.keys.eos, eos)
 
 
 def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | None = None) -> int:
     """Fuse until both upstream services ended their streams, or a signal."""
     stop = stop or stop_on_signals()
-    bus = Bus(settings, config.stream.vehicle, "fusion", config.stream.mode)
+    stream = config.stream
+    bus = Bus(settings, stream.vehicle, "fusion", stream.mode)
     try:
         inbox = bus.inbox(bus.keys.init, bus.keys.imu, bus.keys.odom_radar, bus.keys.eos)
         fuser = _Fuser(config, _Publisher(bus), bus.stats)
         eos_pub = bus.publisher(bus.keys.eos, control=True)
+        bus.wait_for_memory()
+        _catch_up(bus, fuser)
+        upstream = bus.watch(UPSTREAM, peer_limit(stream))
         bus.announce()
         bus.start_status()
-        while not stop.is_set() and not fuser.done:
+        given_up = None
+        retry_at = time.monotonic() + CATCH_UP_RETRY_S
+        while not stop.is_set() and not fuser.done and given_up is None:
             item = inbox.get(0.1)
             if item is not None:
-                fuser.receive(item[1])
+                fuser.receive(*item)
+            if fuser.fusion is None and fuser.early and time.monotonic() >= retry_at:
+                _catch_up(bus, fuser)  # data but no init: the memory did not answer in time at the start
+                retry_at = time.monotonic() + CATCH_UP_RETRY_S
             fuser.apply_ready()
+            upstream.names -= fuser.ended  # a service that ended its stream may leave
+            given_up = upstream.check()
         interrupted = stop.is_set()
+        if given_up is not None:
+            print(f"fusion: ending the run: {given_up}", file=sys.stderr)
+            fuser.apply_ready(flush=True)
+        fuser.count_tail()
         eos_pub.put(Eos(0, time.time(), "fusion", fuser.counts()))
-        bus.stats.state = "stopped" if interrupted else "done"
+        bus.stats.state = "stopped" if interrupted else "done" if given_up is None else f"ended: {given_up}"
     finally:
         bus.close()
     return 130 if interrupted else 0

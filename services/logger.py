@@ -1,9 +1,11 @@
 """The logger service: every bus message of a vehicle into one MCAP run log.
 
 It subscribes to ``fdrio/<vehicle>/**`` and writes each payload as it
-travelled (msgpack, on a channel named by its key), every pose also to the
-Foxglove trajectory and ``/tf`` channels, and every N-th radar scan as a
-cartesian preview image. The file is finished on the final end-of-stream
+travelled (msgpack, on a channel named by its key), the ROS 2 view of the run
+(:class:`fdrio.ros2.view.RosView`: ``/tf_static``, ``/tf``, ``/fdrio/odom``,
+``/imu``), every pose in ``odom`` to the Foxglove trajectory and trail, every
+filter state to ``/fdrio/state``, and every N-th radar scan as a cartesian
+preview image. The file is finished on the final end-of-stream
 marker (then the process exits 0, which tells the launcher it is done) and on
 SIGINT/SIGTERM. After the final marker it keeps recording for ``--drain-s``
 (the services publish their final status just after their end of stream).
@@ -19,6 +21,7 @@ import json
 import math
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +32,17 @@ from fdrio.bus import Bus, add_bus_arguments, settings_from_args, stop_on_signal
 from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.base import RadarScan
-from fdrio.mcaplog import RunLogWriter
-from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, Status, decode, is_final_eos
+from fdrio.mcaplog import FILTER_STATE_FIELDS, RunLogWriter, unused_path
+from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, State, Status, decode, is_final_eos
 from fdrio.radar.polar import PolarToCartesian
+from fdrio.ros2.view import RosView
 
 #: messages whose ``t`` is the wall clock, not sensor time
 _WALL_CLOCK = (Status, Eos)
+#: the pose trail holds the poses at the last TRAIL_SCANS scans (100 s at 4 Hz) and is
+#: logged at every TRAIL_EVERY-th scan: bounded messages, about one a second
+TRAIL_SCANS = 400
+TRAIL_EVERY = 4
 
 
 class LogRecorder:
@@ -59,10 +67,15 @@ class LogRecorder:
         self._resolution = self._cover(constants.BOREAS_OLD.cart_resolution)
         self._clock_ns: int | None = None
         self._held: list[tuple[str, bytes, str]] = []
+        self.ros = RosView()
+        self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_SCANS)
         self.received = 0
         self.poses = 0
+        self.radar_poses = 0
         self.bad_poses = 0
         self.scans = 0
+        #: the newest scan logged (its sequence number): the replay's credit
+        self.scan_seq = -1
         self.rejected = 0
         self.previews = 0
         self.preview_errors = 0
@@ -71,7 +84,7 @@ class LogRecorder:
         """Log one payload; True once the run's final end-of-stream marker arrived."""
         self.received += 1
         try:
-            message: Message | None = decode(payload)
+            message: Message | None = decode(payload, key)
             if not isinstance(message, _WALL_CLOCK) and not (math.isfinite(message.t) and message.t >= 0):
                 raise MessageError(f"{message.SCHEMA}: sensor time {message.t!r} is not a time")
         except MessageError:
@@ -109,19 +122,39 @@ class LogRecorder:
         self._held.clear()
 
     def _route(self, message: Message) -> None:
+        for out in self.ros.feed(message):
+            self.log.ros2(out.topic, out.typename, out.data, out.t)
         if isinstance(message, Pose):
-            if math.isfinite(message.x) and math.isfinite(message.y) and math.isfinite(message.yaw):
-                self.log.pose(message.t, message.x, message.y, message.yaw)
-                self.poses += 1
-            else:  # a diverged filter: the raw message shows it, the trajectory channel stays valid JSON
-                self.bad_poses += 1
+            self._log_pose(message)
+        elif isinstance(message, State):
+            self._log_state(message)
         elif isinstance(message, Init):
             self._resolution = self._cover(message.resolution)
             self._polar = None
-        elif isinstance(message, Scan) and not message.error:
-            if self.preview_every and self.scans % self.preview_every == 0:
-                self._log_preview(message)
-            self.scans += 1
+        elif isinstance(message, Scan):
+            self.scan_seq = max(self.scan_seq, message.seq)
+            if not message.error:
+                if self.preview_every and self.scans % self.preview_every == 0:
+                    self._log_preview(message)
+                self.scans += 1
+
+    def _log_pose(self, message: Pose) -> None:
+        pose = self.ros.odom_pose(message)
+        if pose is None:  # a diverged filter: the raw message shows it, the trajectory channel stays valid JSON
+            self.bad_poses += 1
+            return
+        self.log.pose(message.t, *pose)
+        self.poses += 1
+        if message.source == "radar":  # one trail point per scan
+            self._trail.append(pose)
+            self.radar_poses += 1
+            if self.radar_poses % TRAIL_EVERY == 0:
+                self.log.trail(message.t, self._trail)
+
+    def _log_state(self, message: State) -> None:
+        values = dict(zip(FILTER_STATE_FIELDS, (*message.state, message.gyro_bias)))
+        if all(math.isfinite(v) for v in values.values()):
+            self.log.filter_state(message.t, values)
 
     def _cover(self, odometry_resolution: float) -> float:
         """Preview m/px that covers the same area as the odometry's image."""
@@ -150,7 +183,8 @@ def run(args: argparse.Namespace) -> int:
     """Subscribe, record until the final end of stream or a signal, finish the file."""
     config = load_config(args.config)
     stop = stop_on_signals()
-    log = RunLogWriter(args.out)
+    # a restart never overwrites: the previous life's file is evidence
+    log = RunLogWriter(unused_path(args.out), compression=config.stream.mcap_compression)
     vehicle = args.vehicle or config.stream.vehicle
     log.metadata("fdrio.run", {"vehicle": vehicle, "version": __version__, "config": json.dumps(config.to_dict())})
     recorder = LogRecorder(log, preview_every=args.preview_every, preview_size=args.preview_size, image_size=config.radar.image_size)
@@ -159,16 +193,23 @@ def run(args: argparse.Namespace) -> int:
         bus = Bus(settings_from_args(args), vehicle, "logger", config.stream.mode)
         try:
             inbox = bus.inbox(bus.keys.all)
+            bus.serve_latest(bus.keys.all)  # what a restarted service recalls
             bus.announce()
             bus.start_status()
             bus.stats.state = "running"
+            sync_every = config.stream.fsync_seconds
+            next_sync = time.monotonic() + sync_every
             while not stop.is_set() and (end is None or time.monotonic() < end):
                 item = inbox.get(timeout=0.1)
+                if sync_every and time.monotonic() >= next_sync:
+                    log.sync()
+                    next_sync = time.monotonic() + sync_every
+                bus.stats.set("durable", log.durable_messages)  # acknowledged: in the file
                 if item is None:
                     continue
                 if recorder.record(*item) and end is None:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
-                for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors"):
+                for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
                     bus.stats.set(name, getattr(recorder, name))
         finally:
             bus.stats.state = "stopped" if end is None else "done"

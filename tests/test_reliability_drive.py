@@ -75,7 +75,7 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
         runner.start()
         # each is killed once it has done work that a restart must not lose or repeat
         # (the replay first: it runs ahead of the others and ends first)
-        progress = (("replay", "replay", "scan_out", 10), ("radar_odometry", "radar_odometry", "out", 24), ("fusion", "fusion", "out", 2500))
+        progress = (("replay", "replay", "scan_out", 10), ("fusion", "fusion", "out", 1200), ("radar_odometry", "radar_odometry", "out", 40))
         for name, service, count, at_least in progress:
             wait_until(lambda: board.count(service, count) >= at_least, 300, f"{service} {count} {at_least}")
             below = _kill(name)
@@ -154,6 +154,7 @@ def test_live_mode_at_20x_real_time_counts_every_drop(drive: Path, config_path: 
     assert result.ok, result.failure
     keys = m.Keys(VEHICLE)
     eos = {e.source: e.counts for e in raw_messages(result.mcaps, keys.eos)}
+    assert set(eos) == {"replay", "radar_odometry", "fusion"}, (result.exit_codes, result.status)
     odom = raw_messages(result.mcaps, keys.odom_radar)
     assert len(odom) + eos["radar_odometry"]["dropped"] == eos["replay"]["scan"]  # outputs + drops = inputs
     assert [o.seq for o in odom] == sorted({o.seq for o in odom})
