@@ -35,6 +35,9 @@ from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 GYRO_WAIT_S = 0.1
 #: gyro samples kept before the newest scan's partner, seconds
 GYRO_KEEP_S = 2.0
+#: live mode: scans held or registering at once (one registering, the next
+#: waiting for its gyro samples); newer scans replace each other until there is room
+LIVE_IN_FLIGHT = 2
 
 
 @dataclass
@@ -138,7 +141,9 @@ class _Loop:
                 self.retry_at = time.monotonic() + 2.0
             busy = self.registrar.in_flight > 0 or bool(self.waiting)
             taken = self._drain(control, 0.0 if busy else 0.02)
-            if self.live:  # the newest scan; after the end of stream, the last one left
+            if self.live and self.registrar.in_flight + len(self.waiting) < LIVE_IN_FLIGHT:
+                # the newest scan, once the one before is on its way: an overloaded
+                # service drops the scans it could not start (Latest keeps only the newest)
                 taken = self._take(scans.get(0.0 if busy or self.eos else 0.02)) or taken
             self._dispatch_covered()
             self._finish(self.registrar.ready(0.0 if taken else 0.005))

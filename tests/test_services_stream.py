@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -298,12 +299,16 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
     assert code == [0]
 
 
-def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence: Path, config_path: Path) -> None:
+def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence: Path, config_path: Path, monkeypatch) -> None:
     from fdrio.bus import BusError
     from fdrio.services import replay
 
     port, _ = hub
+    # a window of 2 scans, well inside the 10-scan sequence, so the replay must block on it
+    monkeypatch.setattr(replay, "credit_window", lambda workers: 2)
     consumer = Bus(loopback(port, hub=False), "test", "radar_odometry")
+    received: list[str] = []
+    consumer.subscribe(consumer.keys.scan, lambda key, payload: received.append(key))
     consumer.announce()  # alive, but never answers a scan
     errors: list[BaseException] = []
 
@@ -318,8 +323,11 @@ def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence
 
     thread = threading.Thread(target=run_replay, daemon=True)
     thread.start()
-    thread.join(3.0)
-    assert thread.is_alive()  # blocked on the credit window
+    deadline = time.monotonic() + 60
+    while not received and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    assert thread.is_alive() and 0 < len(received) < N_SCANS  # blocked on the credit window
     consumer.close(linger=0)
     thread.join(30)
     assert not thread.is_alive() and "radar_odometry went away" in str(errors[0])
