@@ -22,6 +22,7 @@ import dataclasses
 import itertools
 import os
 import platform
+import resource
 import tempfile
 import time
 from dataclasses import dataclass
@@ -241,6 +242,15 @@ def decode_rate(paths: list[Path], workers: int) -> float:
     return len(paths) / (time.perf_counter() - start)
 
 
+def _cpu_seconds_with_children() -> float:
+    """CPU seconds of this process and of its children that have ended
+    (``run_offline`` joins its worker pool before it returns, so a run's
+    workers are counted once it is over)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def bench_sequence(path: Path, workers: int | None = None) -> list[dict]:
     """End to end: ``run_offline`` on a sequence folder (loading included),
     for the default preset with ``workers`` processes (default: one per
@@ -255,9 +265,9 @@ def bench_sequence(path: Path, workers: int | None = None) -> list[dict]:
     rows = []
     for preset, n in dict.fromkeys(((DEFAULT_PRESET, workers), (DEFAULT_PRESET, 1), ("paper", 1))):
         reader = open_sequence(path)
-        cpu0 = time.process_time()
+        cpu0 = _cpu_seconds_with_children()
         result = run_offline(reader, apply_preset(FdrioConfig(), preset), workers=n, progress=False)
-        cpu = time.process_time() - cpu0 if n == 1 else float("nan")  # worker processes' CPU is not ours
+        cpu = _cpu_seconds_with_children() - cpu0
         floor = decode_rate(reader.scan_paths(), n)
         times = result.times
         rows.append(
