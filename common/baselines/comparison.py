@@ -160,8 +160,9 @@ def comparison_markdown(rows: list[ComparisonRow], title: str) -> str:
     return "\n".join(lines)
 
 
-def comparison_document(rows: list[ComparisonRow], reader: SequenceReader, step: int, title: str) -> dict[str, Any]:
-    """``compare.json``: every row with its metrics, timing and notes."""
+def comparison_document(rows: list[ComparisonRow], reader: SequenceReader, step: int, title: str, load_before: float) -> dict[str, Any]:
+    """``compare.json``: every row with its metrics, timing and notes, and the
+    machine with its 1-minute load average before and after the runs."""
     from ..bench import machine
 
     return {
@@ -172,6 +173,7 @@ def comparison_document(rows: list[ComparisonRow], reader: SequenceReader, step:
         "step": step,
         "default_preset": DEFAULT_PRESET,
         "machine": machine(),
+        "load_average_1min_before": load_before,
         "rows": [
             {
                 "method": row.name,

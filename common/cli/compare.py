@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from ._common import add_sequence_arguments, open_from_args
@@ -36,14 +37,18 @@ def run(args: argparse.Namespace) -> int:
     reader = open_from_args(args)
     step = args.step or default_step(reader.format_name)
     title = f"{labelled(reader.name, reader.simulated)}, {reader.format_name} layout, KITTI step {step}"
+    load_before = os.getloadavg()[0]
     rows = run_comparison(reader, step=step, peers=tuple(dict.fromkeys(args.peer)), workers=args.workers, progress=True)
     table = comparison_markdown(rows, title)
     print(table)
     out = args.out or Path("runs") / reader.name / "compare"
     out.mkdir(parents=True, exist_ok=True)
     (out / "compare.md").write_text(table + "\n")
-    doc = comparison_document(rows, reader, step, title)
+    doc = comparison_document(rows, reader, step, title, load_before)
     (out / "compare.json").write_text(json.dumps(doc, indent=2) + "\n")
+    cpu = doc["machine"]
+    print(f"\n{cpu['cpu']}, {cpu['usable_cores']} cores; load average {load_before:.1f} before, "
+          f"{cpu['load_average_1min']:.1f} after")
     plot_comparison(rows, reader.ground_truth(), out / "trajectories.png", title)
     if reader.report.problems:
         print(reader.report.summary())
