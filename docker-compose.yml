@@ -11,7 +11,7 @@
 #   FDRIO_MODE      delivery: lossless (evaluation) or live (real sensors)  (lossless)
 #   FDRIO_VEHICLE   key namespace fdrio/<vehicle>/... and log file prefix   (demo)
 #   FDRIO_LOGS      host folder for the MCAP logs                           (./logs)
-#   FDRIO_CONFIG    host fdrio TOML file; /dev/null = the paper's settings (./deploy/fdrio.toml: refined preset)
+#   FDRIO_CONFIG    host fdrio TOML file; /dev/null = the default preset (./deploy/fdrio.toml names it); a file with preset = "paper" = the paper's settings
 #   FDRIO_UID/GID   user the services run as (own the logs as yourself)     (0/0)
 #   FDRIO_IMAGE, FDRIO_BASE_IMAGE  image tag and the base it is built from
 #
