@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 
 from ..datasets.base import labelled
+from ..evaluation.ablation import AblationRow
 from ._common import add_config_arguments, add_sequence_arguments, config_from_args, open_from_args
-from .run import default_step
+from ..evaluation.kitti import default_step
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,6 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, help="output folder (default: runs/<sequence>-ablation)")
     parser.add_argument("--step", type=int, help="KITTI start-frame step (default 4 for Boreas, else 10)")
     parser.add_argument("--workers", type=int, help="scan-loading processes (default: one per CPU)")
+    parser.add_argument("--steps", action="store_true",
+                        help="also score each step from the first refined preset to the default (fdrio.evaluation.steps)")
     parser.set_defaults(func=run)
 
 
@@ -39,6 +42,14 @@ def run(args: argparse.Namespace) -> int:
     table = ablation_markdown(rows, labelled(reader.name, reader.simulated))
     print(table)
     print(f"\ngyro bias of the bias rows: {gyro_bias:.6f} rad/s; KITTI step {step}; preset {args.preset}")
+    steps = []
+    if args.steps:
+        from ..evaluation.steps import run_steps
+
+        steps = run_steps(reader, step=step, workers=args.workers, first_number=rows[-1].number + 1)
+        steps_table = ablation_markdown(steps, labelled(reader.name, reader.simulated))
+        print(f"\nSteps to the default preset:\n\n{steps_table}")
+        table += f"\n\nSteps to the default preset:\n\n{steps_table}"
     out = args.out or Path("runs") / f"{reader.name}-ablation"
     out.mkdir(parents=True, exist_ok=True)
     (out / "ablation.md").write_text(table + "\n")
@@ -48,10 +59,12 @@ def run(args: argparse.Namespace) -> int:
         "gyro_bias": gyro_bias,
         "step": step,
         "preset": args.preset,
-        "rows": [
-            {"number": r.number, "name": r.name, "metrics": r.metrics.to_dict() if r.metrics else None, "error": r.error}
-            for r in rows
-        ],
+        "rows": [_row_document(r) for r in rows],
+        "steps": [_row_document(r) for r in steps],
     }, indent=2) + "\n")
     print(f"wrote {out}/")
     return 0
+
+
+def _row_document(row: AblationRow) -> dict:
+    return {"number": row.number, "name": row.name, "metrics": row.metrics.to_dict() if row.metrics else None, "error": row.error}

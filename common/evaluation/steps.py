@@ -1,0 +1,88 @@
+"""The steps from the first ``refined`` preset to today's default, each
+scored on one sequence (``fdrio ablation --steps``).
+
+Why a table of steps: every switch of the default was adopted because it
+measured better on several drives; this table lets anyone re-measure each
+one's effect on their own data, in the order they were added:
+
+1. the refined front end, radar yaw fused, the gyro bias estimated at stops
+   (the zero-rate update once per still radar pair);
+2. + the gyro's turn as each pair's rotation (the radar measures only the
+   translation);
+3. + the zero-rate update held at every IMU sample through a stop;
+4. + the radar velocity fused as the mean over its pair;
+5. + the trapezoid rule between events: the default preset.
+
+The radar front end runs twice (with and without the gyro's turn); the filter
+variants re-fuse those outputs.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import Callable
+
+from ..config import FdrioConfig
+from ..datasets.base import SequenceReader
+from ..pipeline.offline import refuse, run_offline
+from ..presets import DEFAULT_PRESET, apply_preset
+from .ablation import AblationRow
+from .kitti import EvaluationError, evaluate_trajectory
+
+Change = Callable[[FdrioConfig], None]
+
+
+def _first_refined(config: FdrioConfig) -> None:
+    config.radar = dataclasses.replace(config.radar, gyro_prior=False)
+    config.kalman = dataclasses.replace(
+        config.kalman, stationary_hold=False, radar_mean_velocity=False, integration="hold"
+    )
+
+
+def _set(section: str, **changes: object) -> Change:
+    def apply(config: FdrioConfig) -> None:
+        setattr(config, section, dataclasses.replace(getattr(config, section), **changes))
+
+    return apply
+
+
+#: (name, change on top of the previous step)
+STEPS: tuple[tuple[str, Change], ...] = (
+    ("first refined preset (radar yaw, bias at stops)", _first_refined),
+    ("+ gyro turn per pair", _set("radar", gyro_prior=True)),
+    ("+ zero-rate held through stops", _set("kalman", stationary_hold=True)),
+    ("+ radar velocity as the pair mean", _set("kalman", radar_mean_velocity=True)),
+    (f"+ trapezoid integration (= {DEFAULT_PRESET})", _set("kalman", integration="trapezoid")),
+)
+
+
+def step_configs() -> list[tuple[str, FdrioConfig]]:
+    """The cumulative configurations, first to last (the last is the default preset)."""
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    _first_refined(config)
+    out = []
+    for name, change in STEPS:
+        change(config)
+        out.append((name, copy.deepcopy(config)))
+    return out
+
+
+def run_steps(reader: SequenceReader, *, step: int, workers: int | None = None, progress: bool = True,
+              first_number: int = 1) -> list[AblationRow]:
+    """Each step's KITTI drift on ``reader`` (numbered from ``first_number``)."""
+    gt = reader.ground_truth()
+    if gt is None:
+        raise ValueError(f"{reader.root}: the steps need ground truth")
+    radar_runs: dict[str, list] = {}
+    rows = []
+    for number, (name, config) in enumerate(step_configs(), start=first_number):
+        radar_key = repr(config.radar)
+        if radar_key not in radar_runs:
+            radar_runs[radar_key] = run_offline(reader, config, workers=workers, progress=progress).radar_outputs
+        trajectory = refuse(reader, config, radar_runs[radar_key]).trajectory()
+        try:
+            rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
+        except EvaluationError as err:
+            rows.append(AblationRow(number, name, None, str(err)))
+    return rows
