@@ -27,7 +27,7 @@ import numpy as np
 from fdrio.baselines.kiss_icp_peer import KissRadarConfig, in_world, register_clouds, strongest_bins, strongest_returns
 from fdrio.baselines.method import NotApplicable
 from fdrio.baselines.scan_pool import load_scans
-from fdrio.cli.run import default_step
+from fdrio.evaluation.kitti import default_step
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import RadarScan
 from fdrio.datasets.registry import open_sequence

@@ -88,7 +88,7 @@ def test_a_crash_inside_one_sequence_becomes_its_failure(tmp_path: Path, monkeyp
     def explode(*args, **kwargs):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr("fdrio.cli.run.execute", explode)
+    monkeypatch.setattr("fdrio.evaluation.report.run_and_write", explode)
     monkeypatch.setattr("fdrio.datasets.registry.open_sequence", lambda path, strict=False: SimpleNamespace(format_name="oxford"))
     [task] = benchmark.plan(tmp_path, tmp_path / "out", FdrioConfig(), workers=1)
     outcome = benchmark.run_sequence(task)

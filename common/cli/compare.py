@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 from ._common import add_sequence_arguments, open_from_args
-from .run import default_step
+from ..evaluation.kitti import default_step
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -85,11 +85,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..datasets.registry import open_sequence
     from .evaluate import format_table
-    from .run import execute, summary_line
+    from ..evaluation.report import run_and_write
+    from .run import summary_line
 
     config = config_from_args(args)
     reader = open_sequence(demo_sequence_path())
-    doc, metrics = execute(reader, config, args.out, workers=args.workers)
+    doc, metrics = run_and_write(reader, config, args.out, workers=args.workers)
     print(f"\nFD-RIO demo ({args.preset} preset) on the simulated sequence {reader.name}")
     if metrics is not None:
         print(format_table([metrics], simulated=[reader.simulated]))

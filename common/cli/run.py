@@ -7,9 +7,9 @@ import json
 import sys
 from pathlib import Path
 
-from ..config import FdrioConfig
-from ..datasets.base import SequenceReader, labelled
-from ..evaluation.kitti import BOREAS_STEP, KITTI_STEP, Metrics
+from ..datasets.base import labelled
+from ..evaluation.kitti import BOREAS_STEP, KITTI_STEP
+from ..evaluation.report import run_and_write
 from ._common import add_config_arguments, add_sequence_arguments, config_from_args, open_from_args
 
 
@@ -45,31 +45,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     reg.set_defaults(func=register_command)
 
 
-def default_step(format_name: str) -> int:
-    """The Boreas radar benchmark steps 4 frames, kitti-odom-eval 10."""
-    return BOREAS_STEP if format_name == "boreas" else KITTI_STEP
-
-
-def execute(reader: SequenceReader, config: FdrioConfig, out: Path, *, step: int | None = None,
-            workers: int | None = None, plots: bool = True, progress: bool = True) -> tuple[dict, Metrics | None]:
-    """Run, write the outputs, return the metrics document and the drift
-    metrics (shared by run and demo)."""
-    from ..evaluation.report import write_run_outputs
-    from ..pipeline import cart_resolution, run_offline
-
-    n_scans = len(reader.scan_paths()) // config.radar.skip
-    result = run_offline(reader, config, workers=workers, progress=progress, keep_pair=min(n_scans // 2, 40))
-    return write_run_outputs(
-        result,
-        out,
-        step=step or default_step(reader.format_name),
-        resolution=cart_resolution(config, reader.format_name),
-        config=config.to_dict(),
-        plots=plots,
-        simulated=reader.simulated,
-    )
-
-
 def summary_line(doc: dict) -> str:
     """One line a person reads at the end of a run."""
     parts = [f"{doc['scans']} scans, {doc['imu_samples']} IMU samples, {doc['radar_hz']:.1f} scans/s"]
@@ -86,7 +61,7 @@ def run_command(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     reader = open_from_args(args)
     out = args.out or Path("runs") / reader.name
-    doc, _ = execute(reader, config, out, step=args.step, workers=args.workers, plots=not args.no_plots)
+    doc, _ = run_and_write(reader, config, out, step=args.step, workers=args.workers, plots=not args.no_plots)
     print(f"{labelled(reader.name, reader.simulated)} ({reader.format_name}): {summary_line(doc)}")
     if doc["skipped_inputs"]:
         print(reader.report.summary(), file=sys.stderr)

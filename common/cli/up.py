@@ -64,7 +64,7 @@ def _print_metrics(mcaps: list[Path], sequence: Path) -> None:
     from ..datasets.registry import open_sequence
     from ..evaluation.kitti import EvaluationError, evaluate_trajectory
     from ..geometry import interpolate_poses
-    from .run import default_step
+    from ..evaluation.kitti import default_step
 
     poses = read_run_poses(mcaps)
     print(f"poses in the log: {len(poses)}")

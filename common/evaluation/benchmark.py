@@ -132,14 +132,14 @@ def run_sequence(task: SequenceTask) -> SequenceOutcome:
     Any exception becomes a failed outcome naming it: one sequence's bad data
     (or a bug it triggers) must not cost the others their results.
     """
-    from ..cli.run import execute  # the one run-and-write path `fdrio run` and the demo use
+    from .report import run_and_write  # the one run-and-write path `fdrio run` and the demo use
     from ..datasets.registry import open_sequence
 
     format_name = ""
     try:
         reader = open_sequence(task.path, strict=task.strict)
         format_name = reader.format_name
-        doc, metrics = execute(reader, task.config, task.out, workers=task.workers, plots=task.plots, progress=False)
+        doc, metrics = run_and_write(reader, task.config, task.out, workers=task.workers, plots=task.plots, progress=False)
     except (DatasetError, ValueError, OSError) as err:
         return SequenceOutcome(task.name, FAILED, format_name, error=str(err))
     except Exception as err:  # noqa: BLE001 -- isolation is the point, see the docstring

@@ -43,6 +43,11 @@ LENGTHS: tuple[float, ...] = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 8
 KITTI_STEP = 10
 #: the Boreas radar benchmark's step (4 frames = 1 s at 4 Hz)
 BOREAS_STEP = 4
+
+
+def default_step(format_name: str) -> int:
+    """The Boreas radar benchmark steps 4 frames, kitti-odom-eval 10."""
+    return BOREAS_STEP if format_name == "boreas" else KITTI_STEP
 #: ground-truth frames this close outside the estimate's span still match it, s
 _TIME_TOLERANCE = 1e-4
 

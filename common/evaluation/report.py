@@ -28,12 +28,14 @@ from numpy.typing import NDArray
 
 from ..datasets.base import PoseSeries
 from ..geometry import interpolate_poses
-from ..pipeline.offline import RunResult
+from ..config import FdrioConfig
+from ..datasets.base import SequenceReader
+from ..pipeline.offline import RunResult, cart_resolution, run_offline
 from ..radar.odometry import PreparedScan, Registration
 from ..radar.translation import turn_image
 from .ape import absolute_pose_error
 from .formats import write_boreas, write_kitti, write_tum
-from .kitti import EvaluationError, Metrics, anchor_to_ground_truth, evaluate_trajectory, match_to_ground_truth
+from .kitti import EvaluationError, Metrics, anchor_to_ground_truth, default_step, evaluate_trajectory, match_to_ground_truth
 
 
 def aligned_later_image(later: PreparedScan, registration: Registration, resolution: float) -> NDArray[np.float32]:
@@ -164,3 +166,21 @@ def _write_plots(result: RunResult, out_dir: Path, metrics: Metrics | None, reso
                 title=f"{result.sequence}: dx {registration.dx:.2f} m, dy {registration.dy:.2f} m, "
                 f"dyaw {np.degrees(registration.dyaw):.2f} deg",
             )
+
+
+def run_and_write(reader: SequenceReader, config: FdrioConfig, out: Path, *, step: int | None = None,
+                  workers: int | None = None, plots: bool = True, progress: bool = True) -> tuple[dict, Metrics | None]:
+    """Run the method on a sequence and write every output into ``out``;
+    the metrics document and the drift metrics. The one run-and-write path
+    of ``fdrio run``, the demo and ``fdrio benchmark``."""
+    n_scans = len(reader.scan_paths()) // config.radar.skip
+    result = run_offline(reader, config, workers=workers, progress=progress, keep_pair=min(n_scans // 2, 40))
+    return write_run_outputs(
+        result,
+        out,
+        step=step or default_step(reader.format_name),
+        resolution=cart_resolution(config, reader.format_name),
+        config=config.to_dict(),
+        plots=plots,
+        simulated=reader.simulated,
+    )
