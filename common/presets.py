@@ -14,6 +14,13 @@ from .config import FdrioConfig
 from .radar.odometry import refined_radar_config
 
 
+#: (vx, vy m/s, wz rad/s): the robust std of the radar's pair velocity against
+#: ground truth, median over five simulated drives (Boreas seeds 11-13, MulRan
+#: seeds 21-22, 300 s each) as ``fdrio noise`` prints it (README, "Noise
+#: figures"); the paper's defaults (0.1, 0.1, 0.2) put the yaw at 75x its error
+MEASURED_RADAR_NOISE = (0.043, 0.051, 0.0026)
+
+
 def _paper(config: FdrioConfig) -> FdrioConfig:
     return config
 
@@ -26,7 +33,8 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
     rotation). Filter: the gyro bias estimated on line (a 6th state), learned
     at every stop by the zero-rate update held through the stop; the radar
     velocity fused as the mean over its pair; the rotating-frame term; the
-    trapezoid rule between events."""
+    trapezoid rule between events; the radar noise as ``fdrio noise``
+    measures it (:data:`MEASURED_RADAR_NOISE`)."""
     config.radar = dataclasses.replace(refined_radar_config(config.radar), gyro_prior=True)
     config.kalman = dataclasses.replace(
         config.kalman,
@@ -36,6 +44,7 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
         rotating_frame=True,
         radar_mean_velocity=True,
         integration="trapezoid",
+        radar_noise=MEASURED_RADAR_NOISE,
     )
     return config
 
