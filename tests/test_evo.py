@@ -84,7 +84,8 @@ def test_a_tie_in_time_goes_to_the_earlier_pose():
 
 
 def test_pairs_are_evos_own_on_random_stamps():
-    sync = pytest.importorskip("evo.core.sync", reason="evo is in the test extra: pip install -e '.[test]'")
+    from evo.core import sync  # the test extra installs evo
+
     rng = np.random.default_rng(4)
     for _ in range(20):
         short = np.sort(rng.uniform(0.0, 10.0, 40))

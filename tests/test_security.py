@@ -26,12 +26,12 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from mcap import reader as mcap_reader
 
 from fdrio import messages as m
 from fdrio.bus import BusSettings, expand_environment, free_port, zenoh_config
 from fdrio.cli.service import SERVICES
 
-mcap_reader = pytest.importorskip("mcap.reader")
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "make-test-certs.sh"
