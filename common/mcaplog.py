@@ -290,9 +290,13 @@ class RunLogWriter:
     def closed(self) -> bool:
         return self._closed
 
-    def raw(self, topic: str, payload: bytes, log_time_ns: int, schema_name: str) -> bool:
-        """Log one bus message as it travelled (msgpack), on a channel named by its key."""
-        return self._write(topic, schema_name, SchemaEncoding.SelfDescribing, b"", RAW_ENCODING, payload, log_time_ns)
+    def raw(self, topic: str, payload: bytes, log_time_ns: int, schema_name: str, received_ns: int | None = None) -> bool:
+        """Log one bus message as it travelled (msgpack), on a channel named by
+        its key. ``log_time_ns`` is the sensor time (Foxglove plays a run on
+        it); ``received_ns``, the wall-clock time the logger received it, goes
+        in the record's publish time (``fdrio bench --stream`` times the
+        pipeline with it), else the sensor time does."""
+        return self._write(topic, schema_name, SchemaEncoding.SelfDescribing, b"", RAW_ENCODING, payload, log_time_ns, received_ns)
 
     def pose(self, t: float, x: float, y: float, yaw: float, frame_id: str = ODOM) -> bool:
         """Log a base_link pose on the pose channel (in ``odom`` unless told otherwise).
@@ -393,6 +397,7 @@ class RunLogWriter:
         message_encoding: str,
         data: bytes,
         log_time_ns: int,
+        publish_time_ns: int | None = None,
     ) -> bool:
         with self._lock:
             # Busy before the closed check: a signal handler's close() that
@@ -406,7 +411,7 @@ class RunLogWriter:
                 before = self._file.tell()
                 channel = self._channel(topic, schema_name, schema_encoding, schema_data, message_encoding)
                 self._note_chunks(before)  # registering can close a full chunk
-                self._add(channel, data, int(log_time_ns))
+                self._add(channel, data, int(log_time_ns), publish_time_ns)
                 return True
             finally:
                 self._busy = False
@@ -425,9 +430,10 @@ class RunLogWriter:
             self._channels[topic] = channel
         return channel
 
-    def _add(self, channel: int, data: bytes, log_time_ns: int) -> None:
+    def _add(self, channel: int, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         before = self._file.tell()
-        self._writer.add_message(channel, log_time=log_time_ns, data=data, publish_time=log_time_ns)
+        publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        self._writer.add_message(channel, log_time=log_time_ns, data=data, publish_time=publish)
         self._pending += 1
         if self._note_chunks(before):
             return
@@ -470,6 +476,8 @@ class LoggedMessage:
     message_encoding: str
     log_time_ns: int
     data: bytes
+    #: the record's publish time (a raw bus message: when the logger received it, wall clock)
+    publish_time_ns: int = 0
 
 
 class _BoundedFile(io.RawIOBase):
@@ -560,6 +568,7 @@ class RunLogReader:
                         channel.message_encoding,
                         record.log_time,
                         record.data,
+                        record.publish_time,
                     )
         finally:
             source.close()

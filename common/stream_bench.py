@@ -1,7 +1,8 @@
 """The streaming pipeline's speed, as ``fdrio bench --stream`` reports it.
 
 Why from the log: the logger hears every key, so the times it received the
-messages (the MCAP log times, one clock) measure the whole chain of
+messages (the records' publish times: wall clock, one clock; the log times
+are the sensor's) measure the whole chain of
 processes, Zenoh included, without touching the services:
 
 * throughput (lossless, ``--rate 0``): scans per second from the first scan
@@ -32,17 +33,18 @@ from .messages import Keys, Pose, Scan, decode
 
 
 def log_times(mcap: Path, vehicle: str) -> tuple[dict[float, int], dict[float, int]]:
-    """(scan timestamp -> log time of its scan message, scan timestamp -> log
-    time of the first radar-sourced pose at that time), in nanoseconds."""
+    """(scan timestamp -> the logger's receive time of its scan message, scan
+    timestamp -> its receive time of the first radar-sourced pose at that
+    time), wall-clock nanoseconds."""
     keys = Keys(vehicle)
     scans: dict[float, int] = {}
     poses: dict[float, int] = {}
     for logged in RunLogReader(mcap).messages([keys.scan, keys.pose]):
         message = decode(logged.data)
         if isinstance(message, Scan) and not message.error:
-            scans.setdefault(message.t, logged.log_time_ns)
+            scans.setdefault(message.t, logged.publish_time_ns)
         elif isinstance(message, Pose) and message.source == "radar":
-            poses.setdefault(message.t, logged.log_time_ns)
+            poses.setdefault(message.t, logged.publish_time_ns)
     return scans, poses
 
 

@@ -66,7 +66,7 @@ class LogRecorder:
         self._polar: PolarToCartesian | None = None
         self._resolution = self._cover(constants.BOREAS_OLD.cart_resolution)
         self._clock_ns: int | None = None
-        self._held: list[tuple[str, bytes, str]] = []
+        self._held: list[tuple[str, bytes, str, int]] = []
         self.ros = RosView()
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_SCANS)
         self.received = 0
@@ -91,12 +91,13 @@ class LogRecorder:
             message = None  # logged raw anyway: a foreign message is evidence
             self.rejected += 1
         schema = message.SCHEMA if message is not None else ""
+        received_ns = time.time_ns()
         if message is None or isinstance(message, _WALL_CLOCK):
-            self._log_on_sensor_clock(key, payload, schema)
+            self._log_on_sensor_clock(key, payload, schema, received_ns)
         else:
             time_ns = int(round(message.t * 1e9))
             self._advance_clock(time_ns)
-            self.log.raw(key, payload, time_ns, schema)
+            self.log.raw(key, payload, time_ns, schema, received_ns)
             self._route(message)
         return message is not None and is_final_eos(message)
 
@@ -105,11 +106,11 @@ class LogRecorder:
         self._release(0)
         self.log.close()
 
-    def _log_on_sensor_clock(self, key: str, payload: bytes, schema: str) -> None:
+    def _log_on_sensor_clock(self, key: str, payload: bytes, schema: str, received_ns: int) -> None:
         if self._clock_ns is None:
-            self._held.append((key, payload, schema))
+            self._held.append((key, payload, schema, received_ns))
         else:
-            self.log.raw(key, payload, self._clock_ns, schema)
+            self.log.raw(key, payload, self._clock_ns, schema, received_ns)
 
     def _advance_clock(self, time_ns: int) -> None:
         if self._clock_ns is None:
@@ -117,8 +118,8 @@ class LogRecorder:
         self._clock_ns = time_ns if self._clock_ns is None else max(self._clock_ns, time_ns)
 
     def _release(self, time_ns: int) -> None:
-        for key, payload, schema in self._held:
-            self.log.raw(key, payload, time_ns, schema)
+        for key, payload, schema, received_ns in self._held:
+            self.log.raw(key, payload, time_ns, schema, received_ns)
         self._held.clear()
 
     def _route(self, message: Message) -> None:
