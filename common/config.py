@@ -166,6 +166,11 @@ class KalmanConfig:
     #: radar measurement said "standing still", not only at the radar's own
     #: instants: the bias is then the mean gyro over the whole stop (0 = off)
     stationary_hold: bool = False
+    #: the hold begins only once the radar has said "standing still" for this
+    #: long (s, from the first still pair's start): a car that rolls to a near
+    #: stop in a turn and goes on within a second still turns, slowly, and
+    #: holding its yaw rate at zero then teaches the bias that turn
+    stationary_hold_after_s: float = 0.0
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
     #: "trapezoid" (the mean of the velocities after both events: exact for a

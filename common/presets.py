@@ -31,7 +31,8 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
     rotation taken from the gyro where the IMU covers it (the radar then
     measures the translation; without an IMU it falls back to its own
     rotation). Filter: the gyro bias estimated on line (a 6th state), learned
-    at every stop by the zero-rate update held through the stop; the radar
+    at every stop by the zero-rate update held through the stop (a stop
+    counts once it has lasted 1.5 s: rolling stops teach nothing); the radar
     velocity fused as the mean over its pair; the rotating-frame term; the
     trapezoid rule between events; the radar noise as ``fdrio noise``
     measures it (:data:`MEASURED_RADAR_NOISE`)."""
@@ -41,6 +42,7 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
         estimate_gyro_bias=True,
         stationary_speed=0.05,
         stationary_hold=True,
+        stationary_hold_after_s=1.5,
         rotating_frame=True,
         radar_mean_velocity=True,
         integration="trapezoid",

@@ -163,6 +163,52 @@ def test_moving_radar_ends_the_held_zero_rate() -> None:
     assert not kf.stationary
 
 
+
+def _stop(config: KalmanConfig, seconds: float, true_wz: float, speeds=None, seed: int = 8) -> FusionFilter:
+    """A standing (or crawling) vehicle for ``seconds`` at 200 Hz, radar pairs
+    every 0.25 s reporting ``speeds`` (default 0), gyro = true rate + bias + noise."""
+    rng = np.random.default_rng(seed)
+    kf = FusionFilter(config, t0=0.0)
+    n_pairs = int(round(seconds / 0.25))
+    speeds = [0.0] * n_pairs if speeds is None else speeds
+    for k in range(1, n_pairs * 50 + 1):
+        t = k * 0.005
+        kf.process_imu(t, true_wz + 0.004 + 0.002 * rng.standard_normal(), 0.0, 0.0)
+        if k % 50 == 0:
+            kf.process_radar(t, speeds[k // 50 - 1], 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
+    return kf
+
+
+GATED = KalmanConfig(estimate_gyro_bias=True, stationary_speed=0.05, stationary_hold=True, imu_noise=(0.002, 0.3, 0.3),
+                     stationary_hold_after_s=1.5)
+
+
+def test_a_rolling_stop_shorter_than_the_gate_teaches_the_bias_nothing() -> None:
+    """A car slowing to a crawl in a turn (still turning at 3 mrad/s) for 1 s:
+    without the gate the held zero rate turns that rotation into bias; with it,
+    the bias stays where it was and the gyro's turn is kept."""
+    ungated = _stop(dataclasses.replace(GATED, stationary_hold_after_s=0.0), 1.0, true_wz=-0.003)
+    gated = _stop(GATED, 1.0, true_wz=-0.003)
+    # the gyro reads 4 - 3 = 1 mrad/s; the bias starts at 0
+    assert ungated.gyro_bias == pytest.approx(0.001, abs=3e-4)  # the turn taken for bias
+    assert abs(gated.gyro_bias) < 1e-4  # the stop never counted
+    assert not gated.stationary
+
+
+def test_a_stop_that_lasts_learns_its_mean_gyro_from_its_start() -> None:
+    kf = _stop(GATED, 5.0, true_wz=0.0)
+    assert kf.stationary
+    assert kf.gyro_bias == pytest.approx(0.004, abs=3 * 0.002 / np.sqrt(900))
+
+
+def test_one_noisy_radar_pair_does_not_cut_a_stop_in_two() -> None:
+    speeds = [0.0] * 20
+    speeds[4] = 0.07  # above stationary_speed, below twice it
+    kf = _stop(GATED, 5.0, true_wz=0.0, speeds=speeds)
+    assert kf.stationary and kf.gyro_bias == pytest.approx(0.004, abs=3 * 0.002 / np.sqrt(900))
+    kf.process_radar(5.25, 0.2, 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
+    assert not kf.stationary  # clearly moving ends it
+
 # --- integration -----------------------------------------------------------------------
 def _fusion(**kalman: object) -> Fusion:
     config = FdrioConfig()

@@ -11,7 +11,11 @@ one's effect on their own data, in the order they were added:
    translation);
 3. + the zero-rate update held at every IMU sample through a stop;
 4. + the radar velocity fused as the mean over its pair;
-5. + the trapezoid rule between events: the default preset.
+5. + the trapezoid rule between events;
+6. + the radar noise as ``fdrio noise`` measures it;
+7. + a stop counts once it has lasted 1.5 s (its gyro mean since its start
+   is then the bias; shorter ones may be rolling stops in a turn): the
+   default preset.
 
 The radar front end runs twice (with and without the gyro's turn); the filter
 variants re-fuse those outputs.
@@ -26,7 +30,7 @@ from typing import Callable
 from ..config import FdrioConfig
 from ..datasets.base import SequenceReader
 from ..pipeline.offline import refuse, run_offline
-from ..presets import DEFAULT_PRESET, apply_preset
+from ..presets import DEFAULT_PRESET, MEASURED_RADAR_NOISE, apply_preset
 from .ablation import AblationRow
 from .kitti import EvaluationError, evaluate_trajectory
 
@@ -36,7 +40,8 @@ Change = Callable[[FdrioConfig], None]
 def _first_refined(config: FdrioConfig) -> None:
     config.radar = dataclasses.replace(config.radar, gyro_prior=False)
     config.kalman = dataclasses.replace(
-        config.kalman, stationary_hold=False, radar_mean_velocity=False, integration="hold"
+        config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, radar_mean_velocity=False,
+        integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
     )
 
 
@@ -53,7 +58,9 @@ STEPS: tuple[tuple[str, Change], ...] = (
     ("+ gyro turn per pair", _set("radar", gyro_prior=True)),
     ("+ zero-rate held through stops", _set("kalman", stationary_hold=True)),
     ("+ radar velocity as the pair mean", _set("kalman", radar_mean_velocity=True)),
-    (f"+ trapezoid integration (= {DEFAULT_PRESET})", _set("kalman", integration="trapezoid")),
+    ("+ trapezoid integration", _set("kalman", integration="trapezoid")),
+    ("+ measured radar noise", _set("kalman", radar_noise=MEASURED_RADAR_NOISE)),
+    (f"+ a stop counts after 1.5 s (= {DEFAULT_PRESET})", _set("kalman", stationary_hold_after_s=1.5)),
 )
 
 

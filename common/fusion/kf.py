@@ -87,6 +87,8 @@ FloatArray = NDArray[np.float64]
 
 #: state indices
 VX, VY, WZ, AX, AY, BIAS = range(6)
+#: a stop under way ends at a radar speed of this many times ``stationary_speed``
+STOP_EXIT_FACTOR = 2.0
 #: bounds of the adaptive radar noise variance scale (1/2x .. 10x the std)
 _QUALITY_SCALE_MIN = 0.25
 _QUALITY_SCALE_MAX = 100.0
@@ -123,6 +125,7 @@ class FusionFilter:
         self._r_radar = np.diag(np.square(config.radar_noise))
         self._r_imu = np.diag(np.square(config.imu_noise))
         self._h_stationary = _selector((WZ,), dim_x)
+        self._h_bias = _selector((BIAS,), dim_x) if self._estimate_bias else np.zeros((1, dim_x))
         self._r_stationary = np.array([[config.stationary_rate_noise**2]])
         self._time = t0
         self._quality_sum = 0.0
@@ -133,6 +136,8 @@ class FusionFilter:
         self._watch = StillnessWatch()
         #: when the IMU last saw a standing vehicle start (-inf: never)
         self._moved_at = float("-inf")
+        #: start of the first pair of the current run of still radar pairs (None: moving)
+        self._still_since: float | None = None
         self._q_cache: tuple[float, FloatArray] | None = None
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
@@ -182,8 +187,9 @@ class FusionFilter:
         (:class:`~fdrio.fusion.stillness.StillnessWatch`) sees it move."""
         self._predict_to(t)
         gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
-        if self._stationary and self._watch.moved(wz, ax, ay):
+        if self._still_since is not None and self._config.stationary_hold and self._watch.moved(wz, ax, ay):
             self._stationary = False  # the IMU saw the start before the radar could
+            self._still_since = None
             self._moved_at = float(t)
         if self._stationary:
             self._kf.update(np.array([[gyro], [ax], [ay], [0.0]]), R=self._r_imu_still, H=self._h_imu_still)
@@ -211,12 +217,41 @@ class FusionFilter:
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
         # a pair that began before the IMU saw the vehicle start is not a stop
-        still = bool(np.hypot(vx, vy) < self._config.stationary_speed) and t - pair_dt >= self._moved_at
-        if still and self._config.stationary_hold and not self._stationary:
-            self._watch.reset()
-        self._stationary = still and self._config.stationary_hold
-        if still:
+        still = self._still_pair(float(np.hypot(vx, vy))) and t - pair_dt >= self._moved_at
+        if not still:
+            self._still_since = None
+        elif self._still_since is None:
+            self._still_since = t - pair_dt
+            self._watch.reset()  # the stop's own statistics, from its start
+        # a stop counts once it has lasted stationary_hold_after_s (0 for the
+        # old refined preset: at once); a shorter one may be a rolling stop
+        counts = still and t - self._still_since >= self._config.stationary_hold_after_s
+        if self._config.stationary_hold:
+            if counts and not self._stationary and self._config.stationary_hold_after_s > 0:
+                self._learn_bias_from_stop()
+            self._stationary = counts
+        if counts:
             self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)
+
+    def _still_pair(self, speed: float) -> bool:
+        """Whether a radar pair says "standing still": below ``stationary_speed``;
+        with ``stationary_hold_after_s``, a stop already under way also goes on
+        through a pair below twice that (hysteresis: the radar's speed noise
+        at a standstill must not cut one stop into several short ones)."""
+        limit = self._config.stationary_speed
+        if self._still_since is not None and self._config.stationary_hold_after_s > 0:
+            limit *= STOP_EXIT_FACTOR
+        return speed < limit
+
+    def _learn_bias_from_stop(self) -> None:
+        """A stop has lasted long enough to count: its mean gyro reading so
+        far is a measurement of the bias (the yaw rate of a standing car is
+        zero), with the variance of a mean of that many readings; the held
+        zero-rate update then goes on from here."""
+        if not self._estimate_bias or self._watch.count == 0:
+            return
+        variance = self._config.imu_noise[0] ** 2 / self._watch.count + self._config.stationary_rate_noise**2
+        self._kf.update(np.array([[self._watch.mean_rate]]), R=np.array([[variance]]), H=self._h_bias)
 
     def _mean_velocity_rows(self, half: float) -> FloatArray:
         """``H`` of the velocity ``half`` seconds before the filter time:

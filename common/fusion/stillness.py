@@ -40,6 +40,16 @@ class StillnessWatch:
         self._mean = [0.0, 0.0, 0.0]
         self._m2 = [0.0, 0.0, 0.0]
 
+    @property
+    def count(self) -> int:
+        """Readings of the current stop."""
+        return self._n
+
+    @property
+    def mean_rate(self) -> float:
+        """Mean yaw rate reading of the current stop (the gyro's bias, if it stood still)."""
+        return self._mean[0]
+
     def moved(self, *reading: float) -> bool:
         """Whether ``reading`` (yaw rate, ax, ay) leaves the stop's spread;
         a still reading joins the statistics."""
