@@ -433,6 +433,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.skip must be >= 1, got {r.skip}")
     if r.resolution is not None and r.resolution <= 0:
         raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
+    if config.kalman.stationary_hold_after_s < 0:
+        raise ConfigError(f"kalman.stationary_hold_after_s must be >= 0, got {config.kalman.stationary_hold_after_s}")
     if config.kalman.integration not in ("hold", "trapezoid"):
         raise ConfigError(f"kalman.integration must be 'hold' or 'trapezoid', got {config.kalman.integration!r}")
     if config.stream.mode not in ("lossless", "live"):

@@ -39,6 +39,7 @@ def test_a_file_overrides_the_preset_it_names(tmp_path: Path) -> None:
         ("[kalman]\nradar_noise = [0.1, 0.1]\n", "radar_noise"),
         ("[lidar]\nx = 1\n", "lidar"),
         ("[radar\n", "not valid TOML"),
+        ("[kalman]\nstationary_hold_after_s = -1.0\n", "stationary_hold_after_s"),
     ],
 )
 def test_bad_files_name_the_key(tmp_path: Path, text: str, named: str) -> None:
