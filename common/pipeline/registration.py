@@ -26,8 +26,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
-import cv2
-
 from ..config import FdrioConfig
 from ..datasets.base import DatasetError, SequenceReader
 from ..fusion.gyro import GyroIntegral
@@ -114,20 +112,9 @@ class _Worker:
 _worker: _Worker | None = None
 
 
-def one_thread_per_worker() -> None:
-    """In a registration worker: OpenCV's remaps and warps on one thread.
-
-    Why: the workers already fill every core, one process each; OpenCV's own
-    thread pool on top made each scan cost a third more CPU than wall time
-    (threads contending for the same cores) without making any faster.
-    """
-    cv2.setNumThreads(1)
-
-
 def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
     global _worker
     exit_with_parent()  # a worker never outlives its run, even one killed with SIGKILL
-    one_thread_per_worker()
     _worker = _Worker(reader, config, resolution, gyro)
 
 

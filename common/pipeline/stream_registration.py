@@ -35,7 +35,7 @@ from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
-from .registration import MAX_LOOKBACK, one_thread_per_worker
+from .registration import MAX_LOOKBACK
 
 #: scans per run in a stream: short, because a run's results wait for the
 #: runs before it (the replay's credit window must hold workers x run_length)
@@ -126,7 +126,6 @@ class _WorkerState:
 def _serve(config: RadarConfig, tasks: Any, results: Any) -> None:
     """A worker process: tasks in, results out, until a ``None`` task."""
     exit_with_parent()
-    one_thread_per_worker()
     state = _WorkerState(config)
     while (task := tasks.get()) is not None:
         result = state.handle(task)
