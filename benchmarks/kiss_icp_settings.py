@@ -9,8 +9,8 @@ one-at-a-time changes of each knob, and again around the better threshold
 of that first round (:data:`SETTINGS`); every run is scored with the same
 KITTI 2-D drift as ``fdrio compare``. The setting kept in
 :data:`fdrio.baselines.kiss_icp_peer.DEFAULT` is the one with the best mean
-over the drives given; it is not tuned per sequence. The README ("Peers and
-baselines") holds the table this printed.
+over the drives given; it is not tuned per sequence. The README
+("Trajectories on simulated drives") names the setting kept.
 """
 
 from __future__ import annotations
@@ -27,11 +27,10 @@ import numpy as np
 from fdrio.baselines.kiss_icp_peer import KissRadarConfig, in_world, register_clouds, strongest_bins, strongest_returns
 from fdrio.baselines.method import NotApplicable
 from fdrio.baselines.scan_pool import load_scans
-from fdrio.evaluation.kitti import default_step
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import RadarScan
 from fdrio.datasets.registry import open_sequence
-from fdrio.evaluation.kitti import EvaluationError, evaluate_trajectory
+from fdrio.evaluation.kitti import EvaluationError, default_step, evaluate_trajectory
 from fdrio.pipeline.events import selected_scans
 
 #: the most returns per azimuth any setting below reads
