@@ -37,3 +37,32 @@ def test_ablation_steps_scores_every_step(short_drives: dict[str, Path], tmp_pat
     assert [s["number"] for s in steps] == list(range(10, 10 + len(STEPS)))
     for s in steps:
         assert all(math.isfinite(s["metrics"][k]) for k in ("translation_error_percent", "rotation_error_deg_per_100m")), s
+
+
+def test_ablation_rows_without_the_imu_take_the_radars_own_rotation(short_drives: dict[str, Path], monkeypatch) -> None:
+    """On a base with the gyro's turn (the default), radar only and radar +
+    KF must not get their rotations from the gyro: their radar pass runs
+    without the turn; the IMU rows keep it. (The passes are recorded, not run.)"""
+    from types import SimpleNamespace
+
+    from fdrio.datasets.registry import open_sequence
+    from fdrio.evaluation import ablation
+
+    reader = open_sequence(short_drives["boreas"])
+    passes: list[tuple[bool, bool]] = []
+    rows_fused: list[bool] = []
+
+    def fake_run(reader, config, **kwargs):
+        passes.append((config.radar.high_pass, config.radar.gyro_prior))
+        return SimpleNamespace(radar_outputs=[])
+
+    def fake_refuse(reader, config, radar_outputs):
+        rows_fused.append(config.radar.gyro_prior)
+        return SimpleNamespace(trajectory=reader.ground_truth)
+
+    monkeypatch.setattr(ablation, "run_offline", fake_run)
+    monkeypatch.setattr(ablation, "refuse", fake_refuse)
+    monkeypatch.setattr(ablation, "_yardstick_rows", lambda *args, **kwargs: [])
+    ablation.run_ablation(reader, apply_preset(FdrioConfig(), DEFAULT_PRESET), step=4, gyro_bias=0.0, progress=False)
+    assert passes == [(True, False), (True, True), (False, True)]  # one pass per distinct radar configuration
+    assert rows_fused == [False, True, False, True, True, True, True]  # rows 1 and 3 have no IMU

@@ -19,7 +19,9 @@ and two yardsticks of no filter at all, scored the same way
 
 Rows 1-3 use the paper's radar pipeline (high-pass filter on). The radar
 front end runs once per distinct radar configuration (with and without the
-high-pass filter); the filter variants re-fuse those outputs.
+high-pass filter, and, for a base with the gyro's turn, without it for the
+rows that use no IMU: radar only must mean the radar's own rotation); the
+filter variants re-fuse those outputs.
 
 The "gyro bias" of rows 5 and 7 is, in the paper, a hand-tuned constant. Here
 it is the value given, or else :func:`static_gyro_bias`: the mean gyro reading
@@ -107,11 +109,15 @@ def run_ablation(
         config = copy.deepcopy(base)
         config.radar.high_pass = high_pass
         change(config)
-        if high_pass not in radar_runs:
+        # a row without the IMU must not take its rotations from the gyro either
+        with_imu = config.kalman.enabled and config.kalman.use_imu
+        config.radar.gyro_prior = base.radar.gyro_prior and with_imu
+        key = (high_pass, config.radar.gyro_prior)
+        if key not in radar_runs:
             radar_config = copy.deepcopy(config)
             radar_config.kalman = dataclasses.replace(base.kalman)
-            radar_runs[high_pass] = run_offline(reader, radar_config, workers=workers, progress=progress).radar_outputs
-        trajectory = refuse(reader, config, radar_runs[high_pass]).trajectory()
+            radar_runs[key] = run_offline(reader, radar_config, workers=workers, progress=progress).radar_outputs
+        trajectory = refuse(reader, config, radar_runs[key]).trajectory()
         try:
             rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
         except EvaluationError as err:
