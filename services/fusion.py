@@ -108,7 +108,7 @@ class _Fuser:
             self.stats.set(name, value)
         self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
         covariance = state.covariance if state.covariance.shape == (5, 5) else None
-        self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance)
+        self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance, state.gyro_bias)
         self.last_t = pose.t
         self.imu = SequenceGaps("imu", state.imu_seq, pose.t)
         self.radar = SequenceGaps("radar", state.radar_seq, state.radar_t)

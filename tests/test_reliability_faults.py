@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -89,13 +90,14 @@ def test_a_killed_logger_keeps_what_it_acknowledged_and_its_restart_writes_a_new
     assert len(in_file) >= acknowledged > 300  # the IMU samples and the status messages
     assert frozen == set(range(300))  # every sample older than fsync_seconds survived
 
+    # the killed logger's token must be gone first, or the wait below would see it
+    wait_until(lambda: "logger" not in bus.alive().names(), 30, "the killed logger's token withdrawn")
     second = start_services(["logger"], config, loopback(port, hub=False), tmp_path)
     try:
         wait_until(lambda: "logger" in bus.alive().names(), 60, "the restarted logger")
         time.sleep(0.5)  # its subscription reaches this peer
         publish(range(300, 400))
-        bus.publisher(bus.keys.eos, control=True).put(m.Eos(0, time.time(), m.FINAL_EOS_SOURCE, {}))
-        assert second.children["logger"].process.wait(60) == 0
+        assert _end_run(bus, second.children["logger"].process) == 0
     finally:
         second.stop(0.0)
     after = raw_messages(tmp_path / "run.1.mcap", bus.keys.imu)
@@ -251,3 +253,18 @@ def test_hostile_payloads_on_every_key_are_rejected_and_counted_and_change_nothi
             expected_poses.append(reference.on_imu(ImuEvent(j, T0 + 0.25 * k + 0.0099 * (i + 1), 0.05, 0.3, 0.0, k + 1)).pose)
     logged = [(p.x, p.y, p.yaw) for p in raw_messages(log, bus.keys.pose) if np.isfinite([p.t, p.x, p.y, p.yaw]).all()]
     np.testing.assert_allclose(logged, expected_poses, rtol=0, atol=1e-9)
+
+
+def _end_run(bus: Bus, logger: subprocess.Popen, timeout: float = 60.0) -> int | None:
+    """Send the final end of stream until the logger exits (its exit status):
+    on a loaded machine its subscription may reach this peer only after the
+    first marker went out, and the marker is idempotent for it."""
+    eos = bus.publisher(bus.keys.eos, control=True)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        eos.put(m.Eos(0, time.time(), m.FINAL_EOS_SOURCE, {}))
+        try:
+            return logger.wait(2.0)
+        except subprocess.TimeoutExpired:
+            continue
+    return logger.poll()

@@ -180,14 +180,16 @@ def whole_covariance_at(config: FdrioConfig, events) -> np.ndarray:
     return fusion.filter.covariance
 
 
-def test_resume_keeps_states_beyond_the_published_five_at_their_initial_values() -> None:
+def test_resume_restores_the_published_states_and_gyro_bias() -> None:
     config = FdrioConfig()
     config.kalman.estimate_gyro_bias = True
     fusion = Fusion(config, 0.0, (0.0, 0.0, 0.0))
     fusion.resume(5.0, (3.0, 4.0, 0.5), np.array([1.0, 0.1, 0.2, 0.0, 0.0]))
-    assert fusion.filter.time == 5.0 and fusion.filter.gyro_bias == config.kalman.gyro_bias
+    assert fusion.filter.time == 5.0 and fusion.filter.gyro_bias == config.kalman.gyro_bias  # none published: initial
     np.testing.assert_array_equal(fusion.filter.state, [1.0, 0.1, 0.2, 0.0, 0.0])
     assert fusion.trajectory().x[-1] == 3.0
+    fusion.resume(6.0, (3.0, 4.0, 0.5), np.array([1.0, 0.1, 0.2, 0.0, 0.0]), gyro_bias=0.0041)
+    assert fusion.filter.gyro_bias == 0.0041  # the bias is not observable while moving: it must survive a restart
 
 
 def _raw(message: m.Message, **changes) -> bytes:

@@ -170,14 +170,19 @@ class FusionFilter:
         """Whether the zero-rate update is being held (see ``stationary_hold``)."""
         return self._stationary
 
-    def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None) -> None:
+    def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None, gyro_bias: float | None = None) -> None:
         """Continue from an estimate published earlier (a restarted fusion
         service): the five published states, and their 5x5 covariance when
-        given, at time ``t``. Any further state (the gyro bias) keeps its
-        initial value and variance."""
+        given, at time ``t``; and the published gyro-bias estimate (its
+        variance stays the initial one: it is not published). Why the bias:
+        while the car moves the bias is not observable, so a restart that
+        forgot it would turn the rest of the drive by the whole bias until
+        the next stop."""
         self._kf.x[:5, 0] = np.asarray(state, dtype=np.float64)
         if covariance is not None:
             self._kf.P[:5, :5] = np.asarray(covariance, dtype=np.float64)
+        if gyro_bias is not None and self._estimate_bias and np.isfinite(gyro_bias):
+            self._kf.x[BIAS, 0] = float(gyro_bias)
         self._time = float(t)
 
     def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:

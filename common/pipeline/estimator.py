@@ -64,13 +64,15 @@ class Fusion:
         self._scan_t: list[float] = []
         self._scan_poses: list[Pose] = []
 
-    def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None) -> None:
+    def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None,
+               gyro_bias: float | None = None) -> None:
         """Go on from an estimate published earlier (a restarted fusion
-        service): the pose and the five filter states at time ``t``, and their
-        covariance when given; whatever else the filter holds starts afresh."""
+        service): the pose and the five filter states at time ``t``, their
+        covariance and the gyro-bias estimate when given; whatever else the
+        filter holds starts afresh."""
         self._integrator = TrajectoryIntegrator(t, pose)
         if self._filter is not None:
-            self._filter.resume(t, state, covariance)
+            self._filter.resume(t, state, covariance, gyro_bias)
         else:
             self._velocity = np.array(state[:3], dtype=np.float64)
 
