@@ -215,17 +215,36 @@ class Inbox:
     enqueues on zenoh's own thread, so a service sees each sender's messages,
     across keys, in the order they were put)."""
 
-    def __init__(self) -> None:
+    def __init__(self, bounded_key: str | None = None, bound: int = 0) -> None:
+        """``bounded_key``, ``bound``: at most ``bound`` messages of that key
+        wait at once; a newer one arriving beyond it is dropped and counted
+        (``dropped``). Why: in live mode nothing slows the sender down, so a
+        consumer slower than its input (a logger at 20 x real time) would
+        otherwise queue every 1.4 MB scan in memory."""
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._bounded_key, self._bound = bounded_key, bound
+        self._waiting = 0
+        self._lock = threading.Lock()
+        self.dropped = 0
 
     def push(self, key: str, payload: bytes) -> None:
+        if key == self._bounded_key:
+            with self._lock:
+                if self._waiting >= self._bound:
+                    self.dropped += 1
+                    return
+                self._waiting += 1
         self._queue.put((key, payload))
 
     def get(self, timeout: float) -> tuple[str, bytes] | None:
         try:
-            return self._queue.get(timeout=timeout)
+            item = self._queue.get(timeout=timeout)
         except queue.Empty:
             return None
+        if item[0] == self._bounded_key:
+            with self._lock:
+                self._waiting -= 1
+        return item
 
 
 class Latest:
@@ -479,8 +498,9 @@ class Bus:
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._declared.append(self._session.declare_subscriber(key, handler))
 
-    def inbox(self, *keys: str) -> Inbox:
-        box = Inbox()
+    def inbox(self, *keys: str, bounded_key: str | None = None, bound: int = 0) -> Inbox:
+        """One FIFO for ``keys`` (see :class:`Inbox` for the bound)."""
+        box = Inbox(bounded_key, bound)
         for key in keys:
             self.subscribe(key, box.push)
         return box

@@ -41,6 +41,8 @@ from fdrio.ros2.view import RosView
 _WALL_CLOCK = (Status, Eos)
 #: the pose trail holds the poses at the last TRAIL_SCANS scans (100 s at 4 Hz) and is
 #: logged at every TRAIL_EVERY-th scan: bounded messages, about one a second
+#: live mode: raw scans waiting to be written at most (about 1.4 MB each)
+LIVE_SCANS_QUEUED = 16
 TRAIL_SCANS = 400
 TRAIL_EVERY = 4
 
@@ -193,7 +195,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         bus = Bus(settings_from_args(args), vehicle, "logger", config.stream.mode)
         try:
-            inbox = bus.inbox(bus.keys.all)
+            # live: at most LIVE_SCANS_QUEUED scans wait to be written, newer ones are
+            # counted (scans_not_logged) and left out; lossless: the replay waits for us
+            live = config.stream.mode == "live"
+            inbox = bus.inbox(bus.keys.all, bounded_key=bus.keys.scan if live else None, bound=LIVE_SCANS_QUEUED)
             bus.serve_latest(bus.keys.all)  # what a restarted service recalls
             bus.announce()
             bus.start_status()
@@ -212,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
                 for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
                     bus.stats.set(name, getattr(recorder, name))
+                bus.stats.set("scans_not_logged", inbox.dropped)
         finally:
             bus.stats.state = "stopped" if end is None else "done"
             bus.close()

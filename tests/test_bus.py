@@ -140,3 +140,18 @@ def test_default_sessions_are_loopback_peers_without_multicast() -> None:
     hub = zenoh_config(loopback(7001, hub=True))
     assert json.loads(hub.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7001"]
     assert json.loads(hub.get_json("connect/endpoints")) == []
+
+
+def test_a_bounded_inbox_drops_and_counts_what_would_wait_beyond_its_bound() -> None:
+    from fdrio.bus import Inbox
+
+    box = Inbox(bounded_key="v/scan", bound=2)
+    for k in range(5):
+        box.push("v/scan", b"%d" % k)
+        box.push("v/imu", b"i%d" % k)  # other keys are never dropped
+    assert box.dropped == 3
+    items = [box.get(0.0) for _ in range(7)]
+    assert [p for k, p in items if k == "v/scan"] == [b"0", b"1"]  # the first two waited; later ones dropped
+    assert len([p for k, p in items if k == "v/imu"]) == 5 and box.get(0.0) is None
+    box.push("v/scan", b"5")  # room again once they were taken
+    assert box.get(0.0) == ("v/scan", b"5") and box.dropped == 3
