@@ -85,6 +85,33 @@ def _rows(gyro_bias: float) -> list[tuple[int, str, bool, Callable[[FdrioConfig]
     ]
 
 
+class RadarPasses:
+    """The radar front end run once per distinct radar configuration on one
+    sequence; each filter variant re-fuses those outputs (no second pass of
+    phase correlation for a change of the filter alone)."""
+
+    def __init__(self, reader: SequenceReader, workers: int | None, progress: bool) -> None:
+        self.reader, self.workers, self.progress = reader, workers, progress
+        self._outputs: dict[tuple[str, bool], list] = {}
+
+    def fused(self, config: FdrioConfig) -> PoseSeries:
+        """The trajectory of ``config`` (its radar pass made on first use;
+        the pass depends on the radar settings and, where they take the
+        gyro's turn, on whether the IMU is read)."""
+        key = (repr(config.radar), config.radar.gyro_prior and config.kalman.use_imu)
+        if key not in self._outputs:
+            self._outputs[key] = run_offline(self.reader, config, workers=self.workers, progress=self.progress).radar_outputs
+        return refuse(self.reader, config, self._outputs[key]).trajectory()
+
+
+def scored_row(number: int, name: str, gt: PoseSeries, trajectory: PoseSeries, step: int) -> AblationRow:
+    """One row: the KITTI drift of ``trajectory``, or why there is none."""
+    try:
+        return AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name))
+    except EvaluationError as err:
+        return AblationRow(number, name, None, str(err))
+
+
 def run_ablation(
     reader: SequenceReader,
     base: FdrioConfig,
@@ -103,7 +130,7 @@ def run_ablation(
         if imu is None:
             raise ValueError(f"{reader.root}: the ablation needs an IMU")
         gyro_bias = static_gyro_bias(imu, gt)
-    radar_runs = {}
+    passes = RadarPasses(reader, workers, progress)
     rows: list[AblationRow] = []
     for number, name, high_pass, change in _rows(gyro_bias):
         config = copy.deepcopy(base)
@@ -112,16 +139,7 @@ def run_ablation(
         # a row without the IMU must not take its rotations from the gyro either
         with_imu = config.kalman.enabled and config.kalman.use_imu
         config.radar.gyro_prior = base.radar.gyro_prior and with_imu
-        key = (high_pass, config.radar.gyro_prior)
-        if key not in radar_runs:
-            radar_config = copy.deepcopy(config)
-            radar_config.kalman = dataclasses.replace(base.kalman)
-            radar_runs[key] = run_offline(reader, radar_config, workers=workers, progress=progress).radar_outputs
-        trajectory = refuse(reader, config, radar_runs[key]).trajectory()
-        try:
-            rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
-        except EvaluationError as err:
-            rows.append(AblationRow(number, name, None, str(err)))
+        rows.append(scored_row(number, name, gt, passes.fused(config), step))
     rows += _yardstick_rows(reader, gt, step, workers, progress, first_number=len(rows) + 1)
     return rows, gyro_bias
 

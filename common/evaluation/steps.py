@@ -29,10 +29,8 @@ from typing import Callable
 
 from ..config import FdrioConfig
 from ..datasets.base import SequenceReader
-from ..pipeline.offline import refuse, run_offline
 from ..presets import DEFAULT_PRESET, MEASURED_RADAR_NOISE, apply_preset
-from .ablation import AblationRow
-from .kitti import EvaluationError, evaluate_trajectory
+from .ablation import AblationRow, RadarPasses, scored_row
 
 Change = Callable[[FdrioConfig], None]
 
@@ -81,15 +79,7 @@ def run_steps(reader: SequenceReader, *, step: int, workers: int | None = None, 
     gt = reader.ground_truth()
     if gt is None:
         raise ValueError(f"{reader.root}: the steps need ground truth")
-    radar_runs: dict[str, list] = {}
-    rows = []
-    for number, (name, config) in enumerate(step_configs(), start=first_number):
-        radar_key = repr(config.radar)
-        if radar_key not in radar_runs:
-            radar_runs[radar_key] = run_offline(reader, config, workers=workers, progress=progress).radar_outputs
-        trajectory = refuse(reader, config, radar_runs[radar_key]).trajectory()
-        try:
-            rows.append(AblationRow(number, name, evaluate_trajectory(gt, trajectory, step=step, name=name)))
-        except EvaluationError as err:
-            rows.append(AblationRow(number, name, None, str(err)))
+    passes = RadarPasses(reader, workers, progress)
+    rows = [scored_row(number, name, gt, passes.fused(config), step)
+            for number, (name, config) in enumerate(step_configs(), start=first_number)]
     return rows
