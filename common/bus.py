@@ -215,25 +215,32 @@ class Inbox:
     enqueues on zenoh's own thread, so a service sees each sender's messages,
     across keys, in the order they were put)."""
 
-    def __init__(self, bounded_key: str | None = None, bound: int = 0) -> None:
-        """``bounded_key``, ``bound``: at most ``bound`` messages of that key
+    def __init__(self, bounds: Mapping[str, int] | None = None) -> None:
+        """``bounds``: for each key named, at most that many of its messages
         wait at once; a newer one arriving beyond it is dropped and counted
-        (``dropped``). Why: in live mode nothing slows the sender down, so a
+        (``dropped``, per key in ``dropped_by_key``); keys not named are never
+        dropped. Why: in live mode nothing slows the sender down, so a
         consumer slower than its input (a logger at 20 x real time) would
-        otherwise queue every 1.4 MB scan in memory."""
+        otherwise queue every 1.4 MB scan, and every IMU sample, state and
+        pose, in memory."""
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-        self._bounded_key, self._bound = bounded_key, bound
-        self._waiting = 0
+        self._bounds = dict(bounds or {})
+        self._waiting = dict.fromkeys(self._bounds, 0)
         self._lock = threading.Lock()
-        self.dropped = 0
+        self.dropped_by_key = dict.fromkeys(self._bounds, 0)
+
+    @property
+    def dropped(self) -> int:
+        return sum(self.dropped_by_key.values())
 
     def push(self, key: str, payload: bytes) -> None:
-        if key == self._bounded_key:
+        bound = self._bounds.get(key)
+        if bound is not None:
             with self._lock:
-                if self._waiting >= self._bound:
-                    self.dropped += 1
+                if self._waiting[key] >= bound:
+                    self.dropped_by_key[key] += 1
                     return
-                self._waiting += 1
+                self._waiting[key] += 1
         self._queue.put((key, payload))
 
     def get(self, timeout: float) -> tuple[str, bytes] | None:
@@ -241,9 +248,9 @@ class Inbox:
             item = self._queue.get(timeout=timeout)
         except queue.Empty:
             return None
-        if item[0] == self._bounded_key:
+        if item[0] in self._waiting:
             with self._lock:
-                self._waiting -= 1
+                self._waiting[item[0]] -= 1
         return item
 
 
@@ -430,6 +437,12 @@ class LatestValues:
             message = decode(payload, key)
         except MessageError:
             return
+        self.keep(key, payload, message)
+
+    def keep(self, key: str, payload: bytes, message: Message) -> None:
+        """Hold ``payload``, already decoded (and so valid) as ``message``: a
+        service that decodes every message anyway (the logger) feeds its
+        memory this way instead of decoding each one twice."""
         slot = message.source if isinstance(message, Eos) else ""
         with self._lock:
             self._values[(key, slot)] = payload
@@ -498,9 +511,9 @@ class Bus:
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._declared.append(self._session.declare_subscriber(key, handler))
 
-    def inbox(self, *keys: str, bounded_key: str | None = None, bound: int = 0) -> Inbox:
-        """One FIFO for ``keys`` (see :class:`Inbox` for the bound)."""
-        box = Inbox(bounded_key, bound)
+    def inbox(self, *keys: str, bounds: Mapping[str, int] | None = None) -> Inbox:
+        """One FIFO for ``keys`` (see :class:`Inbox` for the bounds)."""
+        box = Inbox(bounds)
         for key in keys:
             self.subscribe(key, box.push)
         return box
@@ -551,11 +564,13 @@ class Bus:
         return PeerWatch(self.alive(), services, self.stats, timeout_s)
 
     # --- memory of the bus -----------------------------------------------------
-    def serve_latest(self, key_expr: str) -> LatestValues:
+    def serve_latest(self, key_expr: str, *, subscribe: bool = True) -> LatestValues:
         """Hold the newest payload of every key under ``key_expr`` and answer
-        :meth:`recall` queries with it (see :class:`LatestValues`)."""
+        :meth:`recall` queries with it (see :class:`LatestValues`);
+        ``subscribe=False``: the caller feeds it (:meth:`LatestValues.keep`)."""
         store = LatestValues()
-        self.subscribe(key_expr, store.push)
+        if subscribe:
+            self.subscribe(key_expr, store.push)
         self._declared.append(self._session.declare_queryable(key_expr, store.on_query, complete=False))
         return store
 

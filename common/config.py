@@ -210,6 +210,11 @@ class StreamConfig:
     fsync_seconds: float = 2.0
     #: MCAP chunk compression: "zstd", "lz4" or "none"
     mcap_compression: str = "zstd"
+    #: the logger writes the fused state and pose to the viewer channels (ROS 2
+    #: /tf and /fdrio/odom, Foxglove /fdrio/pose and /fdrio/state) at every
+    #: radar update and at most this often between (Hz of sensor time; 0 = at
+    #: every IMU sample). The raw state and pose channels always hold every one
+    view_hz: float = 20.0
 
 
 @dataclass
@@ -443,5 +448,7 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"stream.rate must be >= 0, got {config.stream.rate}")
     if config.stream.peer_timeout_s < 0 or config.stream.fsync_seconds < 0:
         raise ConfigError("stream.peer_timeout_s and stream.fsync_seconds must be >= 0")
+    if not config.stream.view_hz >= 0:
+        raise ConfigError(f"stream.view_hz must be >= 0, got {config.stream.view_hz!r}")
     if config.stream.mcap_compression not in ("zstd", "lz4", "none"):
         raise ConfigError(f"stream.mcap_compression must be 'zstd', 'lz4' or 'none', got {config.stream.mcap_compression!r}")

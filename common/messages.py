@@ -17,6 +17,7 @@ message and carry on.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -355,6 +356,24 @@ def _suffix(key: str) -> str:
 KEY_TYPES = _key_types()
 
 
+@functools.cache
+def _fields_of(cls: type[Message]) -> tuple[frozenset[str], tuple[tuple[str, int, tuple[np.dtype, int] | None, Any], ...]]:
+    """A message type's wire fields, read off its dataclass once (every
+    service decodes hundreds of messages per scan): the names allowed in a
+    payload, and per field (name, version it came in, (dtype, ndim) of an
+    array or None, the scalar type)."""
+    fields = tuple(
+        (
+            f.name,
+            f.metadata.get("since", 1),
+            (f.metadata["dtype"], f.metadata["ndim"]) if "dtype" in f.metadata else None,
+            None if "dtype" in f.metadata else _SCALAR_TYPES[str(f.type)],
+        )
+        for f in dataclasses.fields(cls)
+    )
+    return frozenset(name for name, *_ in fields) | {"schema", "version"}, fields
+
+
 def decode(payload: bytes, key: str | None = None) -> Message:
     """Parse and validate one payload; :class:`MessageError` says what is wrong.
 
@@ -375,20 +394,20 @@ def decode(payload: bytes, key: str | None = None) -> Message:
         raise MessageError(
             f"{schema}: version {version!r}, this build reads versions {OLDEST_READABLE_VERSION} to {SCHEMA_VERSION}"
         )
-    names = {f.name for f in dataclasses.fields(cls)}
-    extra = set(raw) - names - {"schema", "version"}
+    names, fields = _fields_of(cls)
+    extra = raw.keys() - names
     if extra:
         raise MessageError(f"{schema}: unknown field(s) {sorted(extra)}")
     values: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in raw:
-            if f.metadata.get("since", 1) > version:
+    for name, since, array, kind in fields:
+        if name not in raw:
+            if since > version:
                 continue  # added after the sender's version: the default
-            raise MessageError(f"{schema}: missing field '{f.name}'")
-        if "dtype" in f.metadata:
-            values[f.name] = _unpack_array(schema, f.name, raw[f.name], f.metadata["dtype"], f.metadata["ndim"], cls.FINITE)
+            raise MessageError(f"{schema}: missing field '{name}'")
+        if array is not None:
+            values[name] = _unpack_array(schema, name, raw[name], array[0], array[1], cls.FINITE)
         else:
-            values[f.name] = _check_scalar(schema, f.name, raw[f.name], _SCALAR_TYPES[str(f.type)], cls.FINITE)
+            values[name] = _check_scalar(schema, name, raw[name], kind, cls.FINITE)
     if values["seq"] < 0:
         raise MessageError(f"{schema}: negative sequence number {values['seq']}")
     message = cls(**values)

@@ -3,9 +3,14 @@
 It subscribes to ``fdrio/<vehicle>/**`` and writes each payload as it
 travelled (msgpack, on a channel named by its key), the ROS 2 view of the run
 (:class:`fdrio.ros2.view.RosView`: ``/tf_static``, ``/tf``, ``/fdrio/odom``,
-``/imu``), every pose in ``odom`` to the Foxglove trajectory and trail, every
-filter state to ``/fdrio/state``, and every N-th radar scan as a cartesian
-preview image. The file is finished on the final end-of-stream
+``/imu``), the poses in ``odom`` to the Foxglove trajectory and trail, the
+filter states to ``/fdrio/state``, and every N-th radar scan as a cartesian
+preview image. The fused events reach the viewer channels (``/tf``,
+``/fdrio/odom``, ``/fdrio/pose``, ``/fdrio/state``) at every radar update and
+at most ``stream.view_hz`` times a second between (:class:`ViewRate`); the raw
+channels hold every message. The logger also holds the run's memory (the
+newest message of every key, :class:`fdrio.bus.LatestValues`) for restarted
+services to recall, fed from the messages it records. The file is finished on the final end-of-stream
 marker (then the process exits 0, which tells the launcher it is done) and on
 SIGINT/SIGTERM. After the final marker it keeps recording for ``--drain-s``
 (the services publish their final status just after their end of stream).
@@ -28,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdrio import __version__
-from fdrio.bus import Bus, add_bus_arguments, settings_from_args, stop_on_signals
+from fdrio.bus import Bus, LatestValues, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.base import RadarScan
@@ -43,8 +48,41 @@ _WALL_CLOCK = (Status, Eos)
 #: logged at every TRAIL_EVERY-th scan: bounded messages, about one a second
 #: live mode: raw scans waiting to be written at most (about 1.4 MB each)
 LIVE_SCANS_QUEUED = 16
+#: live mode: IMU samples, states, poses or radar outputs waiting at most, each
+#: key (a few hundred bytes each; 5 s of IMU-rate messages at 20 x real time)
+LIVE_MESSAGES_QUEUED = 20_000
 TRAIL_SCANS = 400
 TRAIL_EVERY = 4
+
+
+#: slack of the view period: float sensor times of ~1.6e9 s carry ~0.2 us steps
+VIEW_TOLERANCE_S = 1e-6
+
+
+class ViewRate:
+    """Which fused events go to the viewer channels: every radar update, and
+    IMU-rate events at most ``hz`` times a second of sensor time (0: all).
+
+    Why: at 200 Hz the ROS 2 and Foxglove views of each IMU sample were half
+    of the logger's work (four channels per sample, each serialized and
+    written) and no viewer draws 200 poses a second; the raw state and pose
+    channels keep every event for evaluation. The state and the pose of one
+    event share its time, so both are let through or neither.
+    """
+
+    def __init__(self, hz: float) -> None:
+        if not (hz >= 0 and math.isfinite(hz)):
+            raise ValueError(f"view rate must be >= 0 Hz, got {hz!r}")
+        self._period = 1.0 / hz if hz > 0 else 0.0
+        self._last = -math.inf
+
+    def due(self, t: float, source: str) -> bool:
+        if t == self._last:  # the pose of the state just let through
+            return True
+        if source == "radar" or t - self._last >= self._period - VIEW_TOLERANCE_S:
+            self._last = t
+            return True
+        return False
 
 
 class LogRecorder:
@@ -58,7 +96,17 @@ class LogRecorder:
     or years after the drive.
     """
 
-    def __init__(self, log: RunLogWriter, *, preview_every: int = 10, preview_size: int = 320, image_size: int = 640) -> None:
+    def __init__(
+        self,
+        log: RunLogWriter,
+        *,
+        preview_every: int = 10,
+        preview_size: int = 320,
+        image_size: int = 640,
+        view_hz: float = 0.0,
+        memory: LatestValues | None = None,
+    ) -> None:
+        """``view_hz``: see :class:`ViewRate`; ``memory``: fed every valid message recorded."""
         if preview_every < 0 or preview_size < 16:
             raise ValueError(f"preview_every must be >= 0 and preview_size >= 16, got {preview_every}, {preview_size}")
         self.log = log
@@ -70,6 +118,8 @@ class LogRecorder:
         self._clock_ns: int | None = None
         self._held: list[tuple[str, bytes, str, int]] = []
         self.ros = RosView()
+        self.view = ViewRate(view_hz)
+        self.memory = memory
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_SCANS)
         self.received = 0
         self.poses = 0
@@ -101,6 +151,8 @@ class LogRecorder:
             self._advance_clock(time_ns)
             self.log.raw(key, payload, time_ns, schema, received_ns)
             self._route(message)
+        if message is not None and self.memory is not None:
+            self.memory.keep(key, payload, message)
         return message is not None and is_final_eos(message)
 
     def close(self) -> None:
@@ -125,12 +177,16 @@ class LogRecorder:
         self._held.clear()
 
     def _route(self, message: Message) -> None:
-        for out in self.ros.feed(message):
-            self.log.ros2(out.topic, out.typename, out.data, out.t)
+        fused = isinstance(message, (Pose, State))
+        viewed = not fused or self.view.due(message.t, message.source)
+        if viewed:
+            for out in self.ros.feed(message):
+                self.log.ros2(out.topic, out.typename, out.data, out.t)
         if isinstance(message, Pose):
-            self._log_pose(message)
+            self._log_pose(message, viewed)
         elif isinstance(message, State):
-            self._log_state(message)
+            if viewed:
+                self._log_state(message)
         elif isinstance(message, Init):
             self._resolution = self._cover(message.resolution)
             self._polar = None
@@ -141,13 +197,14 @@ class LogRecorder:
                     self._log_preview(message)
                 self.scans += 1
 
-    def _log_pose(self, message: Pose) -> None:
+    def _log_pose(self, message: Pose, viewed: bool) -> None:
         pose = self.ros.odom_pose(message)
         if pose is None:  # a diverged filter: the raw message shows it, the trajectory channel stays valid JSON
             self.bad_poses += 1
             return
-        self.log.pose(message.t, *pose)
         self.poses += 1
+        if viewed:
+            self.log.pose(message.t, *pose)
         if message.source == "radar":  # one trail point per scan
             self._trail.append(pose)
             self.radar_poses += 1
@@ -190,16 +247,22 @@ def run(args: argparse.Namespace) -> int:
     log = RunLogWriter(unused_path(args.out), compression=config.stream.mcap_compression)
     vehicle = args.vehicle or config.stream.vehicle
     log.metadata("fdrio.run", {"vehicle": vehicle, "version": __version__, "config": json.dumps(config.to_dict())})
-    recorder = LogRecorder(log, preview_every=args.preview_every, preview_size=args.preview_size, image_size=config.radar.image_size)
+    recorder = LogRecorder(
+        log, preview_every=args.preview_every, preview_size=args.preview_size,
+        image_size=config.radar.image_size, view_hz=config.stream.view_hz,
+    )
     end: float | None = None
     try:
         bus = Bus(settings_from_args(args), vehicle, "logger", config.stream.mode)
         try:
-            # live: at most LIVE_SCANS_QUEUED scans wait to be written, newer ones are
-            # counted (scans_not_logged) and left out; lossless: the replay waits for us
+            # live: at most LIVE_SCANS_QUEUED scans and LIVE_MESSAGES_QUEUED of each
+            # IMU-rate key wait to be written, newer ones are counted (scans_not_logged,
+            # messages_not_logged) and left out; lossless: the replay waits for us
+            keys = bus.keys
             live = config.stream.mode == "live"
-            inbox = bus.inbox(bus.keys.all, bounded_key=bus.keys.scan if live else None, bound=LIVE_SCANS_QUEUED)
-            bus.serve_latest(bus.keys.all)  # what a restarted service recalls
+            bounds = {keys.scan: LIVE_SCANS_QUEUED, **dict.fromkeys((keys.imu, keys.state, keys.pose, keys.odom_radar), LIVE_MESSAGES_QUEUED)}
+            inbox = bus.inbox(keys.all, bounds=bounds if live else None)
+            recorder.memory = bus.serve_latest(keys.all, subscribe=False)  # what a restarted service recalls
             bus.announce()
             bus.start_status()
             bus.stats.state = "running"
@@ -217,7 +280,9 @@ def run(args: argparse.Namespace) -> int:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
                 for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
                     bus.stats.set(name, getattr(recorder, name))
-                bus.stats.set("scans_not_logged", inbox.dropped)
+                not_logged = inbox.dropped_by_key
+                bus.stats.set("scans_not_logged", not_logged.get(keys.scan, 0))
+                bus.stats.set("messages_not_logged", inbox.dropped - not_logged.get(keys.scan, 0))
         finally:
             bus.stats.state = "stopped" if end is None else "done"
             bus.close()

@@ -145,13 +145,15 @@ def test_default_sessions_are_loopback_peers_without_multicast() -> None:
 def test_a_bounded_inbox_drops_and_counts_what_would_wait_beyond_its_bound() -> None:
     from fdrio.bus import Inbox
 
-    box = Inbox(bounded_key="v/scan", bound=2)
+    box = Inbox({"v/scan": 2, "v/imu": 3})
     for k in range(5):
         box.push("v/scan", b"%d" % k)
-        box.push("v/imu", b"i%d" % k)  # other keys are never dropped
-    assert box.dropped == 3
-    items = [box.get(0.0) for _ in range(7)]
+        box.push("v/imu", b"i%d" % k)
+        box.push("v/eos", b"e%d" % k)  # keys without a bound are never dropped
+    assert box.dropped_by_key == {"v/scan": 3, "v/imu": 2} and box.dropped == 5
+    items = [box.get(0.0) for _ in range(10)]
     assert [p for k, p in items if k == "v/scan"] == [b"0", b"1"]  # the first two waited; later ones dropped
-    assert len([p for k, p in items if k == "v/imu"]) == 5 and box.get(0.0) is None
+    assert [p for k, p in items if k == "v/imu"] == [b"i0", b"i1", b"i2"]
+    assert len([p for k, p in items if k == "v/eos"]) == 5 and box.get(0.0) is None
     box.push("v/scan", b"5")  # room again once they were taken
-    assert box.get(0.0) == ("v/scan", b"5") and box.dropped == 3
+    assert box.get(0.0) == ("v/scan", b"5") and box.dropped == 5

@@ -16,9 +16,10 @@ import pytest
 from mcap.reader import make_reader
 
 from fdrio import messages as m
-from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
-from fdrio.ros2.view import TF_STATIC_TOPIC, TF_TOPIC
-from fdrio.services.logger import LogRecorder
+from fdrio.bus import LatestValues
+from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, STATE_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
+from fdrio.ros2.view import ODOM_TOPIC, TF_STATIC_TOPIC, TF_TOPIC
+from fdrio.services.logger import LogRecorder, ViewRate
 
 T0 = 1_630_000_000.0
 KEYS = m.Keys("t1")
@@ -81,6 +82,38 @@ def test_every_message_is_logged_raw_and_poses_go_to_the_foxglove_channels(tmp_p
     poses = read_poses(path)
     np.testing.assert_array_equal(poses.x, [p.x for p in _poses(20)])
     np.testing.assert_array_equal(poses.t, [p.t for p in _poses(20)])
+
+
+def test_view_rate_lets_every_radar_update_and_at_most_hz_imu_events_through() -> None:
+    view = ViewRate(20.0)
+    imu_times = T0 + 0.005 * np.arange(60)  # 200 Hz for 0.3 s
+    due = [t for t in imu_times if view.due(t, "imu")]
+    np.testing.assert_allclose(np.array(due) - T0, [0.0, 0.05, 0.1, 0.15, 0.2, 0.25], atol=1e-6)
+    assert view.due(T0 + 0.251, "radar") and not view.due(T0 + 0.252, "imu")  # a radar update always, and it restarts the period
+    assert view.due(T0 + 0.251, "imu")  # the pose of the event just let through (same time) follows its state
+    every = ViewRate(0.0)
+    assert all(every.due(t, "imu") for t in imu_times)
+    with pytest.raises(ValueError, match="view rate"):
+        ViewRate(-1.0)
+
+
+def test_viewer_channels_follow_the_view_rate_and_the_raw_channels_keep_every_event(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    memory = LatestValues()
+    recorder = LogRecorder(RunLogWriter(path), view_hz=20.0, memory=memory)
+    recorder.record(KEYS.init, m.encode(_init()))
+    for i, pose in enumerate(_poses(40)):  # 100 Hz; every 10th is a radar update
+        source = "radar" if i % 10 == 7 else "imu"
+        state = m.State(i, pose.t, np.array([1.0, 0.0, 0.1, 0.0, 0.0]), source, np.eye(5), 0.001)
+        recorder.record(KEYS.state, m.encode(state))
+        recorder.record(KEYS.pose, m.encode(m.Pose(i, pose.t, pose.x, pose.y, pose.yaw, source)))
+    recorder.close()
+    topics = _topics(path)
+    assert topics[KEYS.state] == topics[KEYS.pose] == 40 and recorder.poses == 40
+    # view: 0, 0.05, 0.07 (radar), 0.12, 0.17 (radar), 0.22, 0.27 (radar), 0.32, 0.37 (radar)
+    assert topics[POSE_TOPIC] == topics[TF_TOPIC] == topics[STATE_TOPIC] == topics[ODOM_TOPIC] == 9
+    recalled = {key: m.decode(payload) for (key, _), payload in memory._values.items()}
+    assert recalled[KEYS.pose].seq == 39 and recalled[KEYS.init].sequence == "seq"  # the memory holds the newest
 
 
 def _preview_image(path: Path) -> np.ndarray:
@@ -174,8 +207,8 @@ def test_logger_over_zenoh_records_a_run_and_exits_at_end_of_stream(tmp_path: Pa
     assert RunLogReader(path).complete
     topics = _topics(path)
     assert {k: topics[k] for k in (KEYS.init, KEYS.scan, KEYS.pose, KEYS.eos, POSE_TOPIC, TF_TOPIC, PREVIEW_TOPIC)} == {
-        KEYS.init: 1, KEYS.scan: 3, KEYS.pose: 40, KEYS.eos: 1, POSE_TOPIC: 40, TF_TOPIC: 40, PREVIEW_TOPIC: 2,
-    }
+        KEYS.init: 1, KEYS.scan: 3, KEYS.pose: 40, KEYS.eos: 1, POSE_TOPIC: 8, TF_TOPIC: 8, PREVIEW_TOPIC: 2,
+    }  # the viewer channels at stream.view_hz = 20 of the 100 Hz poses: t = 0, 0.05, ..., 0.35 s
     assert topics[KEYS.status("fusion")] == 1  # a final status just after the end of stream is kept
     with open(path, "rb") as f:
         (run,) = make_reader(f).iter_metadata()
@@ -205,4 +238,4 @@ def test_logger_finishes_the_file_on_sigterm(tmp_path: Path, hub) -> None:
     finally:
         logger.kill()
     assert RunLogReader(path).complete
-    assert _topics(path)[POSE_TOPIC] == 25
+    assert _topics(path)[POSE_TOPIC] == 5  # 25 poses at 100 Hz through the 20 Hz view: t = 0, 0.05, ..., 0.2 s

@@ -53,6 +53,12 @@ def test_ros2_channels_are_ros2msg_cdr_with_their_types(demo_run: dict[str, Path
         assert b"MSG: std_msgs/Header" in schema.data  # the dependencies travel with the definition
 
 
+def _nearest(times: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Index of the event in ``times`` (sorted) nearest each of ``wanted``."""
+    right = np.clip(np.searchsorted(times, wanted), 1, len(times) - 1)
+    return np.where(np.abs(times[right - 1] - wanted) <= np.abs(times[right] - wanted), right - 1, right)
+
+
 def test_odometry_in_odom_composed_with_map_to_odom_gives_the_offline_poses(demo_run: dict[str, Path]) -> None:
     (static,) = _decoded(demo_run["mcap"], "/tf_static")
     transforms = {(tr.header.frame_id, tr.child_frame_id): tr.transform for tr in static.transforms}
@@ -70,19 +76,23 @@ def test_odometry_in_odom_composed_with_map_to_odom_gives_the_offline_poses(demo
     world = np.c_[frame.to_map_arrays(odom[:, 0], odom[:, 1], odom[:, 2])]
 
     offline = read_trajectory(demo_run["run"] / "poses_tum.txt")
-    assert len(offline) == len(odometry) > 100
-    np.testing.assert_allclose(t, offline.t, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(world[:, :2], np.c_[offline.x, offline.y], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (world[:, 2] - offline.yaw))), 0.0, atol=1e-9)
+    # the viewer channels carry every radar update and IMU-rate events at stream.view_hz (20 Hz)
+    assert len(offline) > len(odometry) > 50 and np.diff(t).max() <= 0.05 + 0.005 + 1e-6
+    same = _nearest(offline.t, t)
+    np.testing.assert_allclose(t, offline.t[same], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(world[:, :2], np.c_[offline.x, offline.y][same], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (world[:, 2] - offline.yaw[same]))), 0.0, atol=1e-9)
     # fdrio evaluate reads the same trajectory from the log
     logged = read_poses(demo_run["mcap"])
     np.testing.assert_allclose(np.c_[logged.x, logged.y], np.c_[offline.x, offline.y], rtol=0, atol=1e-6)
 
 
 def test_odometry_twist_is_the_filter_state_with_its_covariance(demo_run: dict[str, Path]) -> None:
-    states = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/state"])]
+    every_state = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/state"])]
     odometry = _decoded(demo_run["mcap"], "/fdrio/odom")
-    assert len(states) == len(odometry)
+    same = _nearest(np.array([s.t for s in every_state]), np.array([_stamp(o.header) for o in odometry]))
+    states = [every_state[i] for i in same]
+    assert len(every_state) > len(odometry) > 50  # the view rate's subset of the events
     for state, o in zip(states, odometry):
         twist = o.twist.twist
         assert (twist.linear.x, twist.linear.y, twist.angular.z) == tuple(state.state[:3])
