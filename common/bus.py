@@ -223,7 +223,7 @@ class Inbox:
         consumer slower than its input (a logger at 20 x real time) would
         otherwise queue every 1.4 MB scan, and every IMU sample, state and
         pose, in memory."""
-        self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[str, bytes, int]] = queue.SimpleQueue()
         self._bounds = dict(bounds or {})
         self._waiting = dict.fromkeys(self._bounds, 0)
         self._lock = threading.Lock()
@@ -233,6 +233,11 @@ class Inbox:
     def dropped(self) -> int:
         return sum(self.dropped_by_key.values())
 
+    @property
+    def waiting(self) -> int:
+        """Messages received and not yet taken: how far the consumer is behind."""
+        return self._queue.qsize()
+
     def push(self, key: str, payload: bytes) -> None:
         bound = self._bounds.get(key)
         if bound is not None:
@@ -241,9 +246,16 @@ class Inbox:
                     self.dropped_by_key[key] += 1
                     return
                 self._waiting[key] += 1
-        self._queue.put((key, payload))
+        self._queue.put((key, payload, time.time_ns()))
 
     def get(self, timeout: float) -> tuple[str, bytes] | None:
+        item = self.get_stamped(timeout)
+        return None if item is None else item[:2]
+
+    def get_stamped(self, timeout: float) -> tuple[str, bytes, int] | None:
+        """As :meth:`get`, with the wall-clock time (ns) the message arrived:
+        the logger records it, so its own backlog never counts as the
+        pipeline's latency."""
         try:
             item = self._queue.get(timeout=timeout)
         except queue.Empty:

@@ -297,8 +297,8 @@ def encode(message: Message) -> bytes:
     """Serialise a message (validated first, so a bad one never leaves)."""
     message.check()
     payload: dict[str, Any] = {"schema": message.SCHEMA, "version": SCHEMA_VERSION}
-    for f in dataclasses.fields(message):
-        payload[f.name] = _pack_value(getattr(message, f.name))
+    for name, *_ in _fields_of(type(message))[1]:
+        payload[name] = _pack_value(getattr(message, name))
     return msgpack.packb(payload, use_bin_type=True)
 
 

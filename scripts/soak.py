@@ -39,7 +39,7 @@ import numpy as np
 from fdrio.datasets.base import SIMULATED_MARKER, ImuSeries, PoseSeries, RadarScan
 from fdrio.datasets.registry import open_sequence, writer_for
 from fdrio.mcaplog import RunLogReader
-from fdrio.messages import Eos, Keys, OdomRadar, decode
+from fdrio.messages import Eos, Keys, OdomRadar, Status, decode
 from fdrio.services.launcher import log_files
 from fdrio.supervise import descendants, service_name, tree_rss_bytes
 
@@ -169,15 +169,18 @@ def _log_figures(mcaps: list[Path]) -> dict:
     counts: dict[str, int] = defaultdict(int)
     eos: dict[str, dict[str, int]] = {}
     latency: list[float] = []
+    logger_queued = 0
     for path in mcaps:
         for message in RunLogReader(path).messages():
             counts[message.topic] += 1
-            if message.topic.endswith("/eos") or message.topic.endswith("/odom/radar"):
+            if message.topic.endswith(("/eos", "/odom/radar", "/status/logger")):
                 decoded = decode(message.data)
                 if isinstance(decoded, Eos):
                     eos[decoded.source] = decoded.counts
                 elif isinstance(decoded, OdomRadar):
                     latency.append(decoded.latency)
+                elif isinstance(decoded, Status):
+                    logger_queued = max(logger_queued, decoded.counts.get("queued", 0))
     keys = Keys(next(iter(counts)).split("/")[1]) if counts else None
     published = {}
     if keys is not None and {"replay", "radar_odometry", "fusion"} <= set(eos):
@@ -192,6 +195,7 @@ def _log_figures(mcaps: list[Path]) -> dict:
         "logged": {k: counts.get(k, 0) for k in published}, "published": published,
         "all_logged": all(counts.get(k, 0) == n for k, n in published.items()) and bool(published),
         "eos": eos,
+        "logger_queued_max": logger_queued,
         "odom_latency_ms": {q: 1000 * float(np.percentile(latency, q)) for q in (50, 99)} if latency else {},
     }
 
@@ -206,6 +210,7 @@ def _print(figures: dict) -> None:
     for key, n in log["published"].items():
         print(f"  {key}: published {n}, logged {log['logged'][key]}")
     print(f"every published message logged: {log['all_logged']}; odom latency ms p50/p99: {log['odom_latency_ms']}")
+    print(f"logger backlog (messages received, not yet written), largest in its status: {log['logger_queued_max']}")
 
 
 def main(argv: list[str] | None = None) -> int:

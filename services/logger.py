@@ -132,8 +132,9 @@ class LogRecorder:
         self.previews = 0
         self.preview_errors = 0
 
-    def record(self, key: str, payload: bytes) -> bool:
-        """Log one payload; True once the run's final end-of-stream marker arrived."""
+    def record(self, key: str, payload: bytes, received_ns: int | None = None) -> bool:
+        """Log one payload (``received_ns``: when it arrived, wall clock; default
+        now); True once the run's final end-of-stream marker arrived."""
         self.received += 1
         try:
             message: Message | None = decode(payload, key)
@@ -143,7 +144,7 @@ class LogRecorder:
             message = None  # logged raw anyway: a foreign message is evidence
             self.rejected += 1
         schema = message.SCHEMA if message is not None else ""
-        received_ns = time.time_ns()
+        received_ns = time.time_ns() if received_ns is None else received_ns
         if message is None or isinstance(message, _WALL_CLOCK):
             self._log_on_sensor_clock(key, payload, schema, received_ns)
         else:
@@ -269,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
             sync_every = config.stream.fsync_seconds
             next_sync = time.monotonic() + sync_every
             while not stop.is_set() and (end is None or time.monotonic() < end):
-                item = inbox.get(timeout=0.1)
+                item = inbox.get_stamped(timeout=0.1)
                 if sync_every and time.monotonic() >= next_sync:
                     log.sync()
                     next_sync = time.monotonic() + sync_every
@@ -280,6 +281,7 @@ def run(args: argparse.Namespace) -> int:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
                 for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
                     bus.stats.set(name, getattr(recorder, name))
+                bus.stats.set("queued", inbox.waiting)
                 not_logged = inbox.dropped_by_key
                 bus.stats.set("scans_not_logged", not_logged.get(keys.scan, 0))
                 bus.stats.set("messages_not_logged", inbox.dropped - not_logged.get(keys.scan, 0))

@@ -157,3 +157,15 @@ def test_a_bounded_inbox_drops_and_counts_what_would_wait_beyond_its_bound() -> 
     assert len([p for k, p in items if k == "v/eos"]) == 5 and box.get(0.0) is None
     box.push("v/scan", b"5")  # room again once they were taken
     assert box.get(0.0) == ("v/scan", b"5") and box.dropped == 5
+
+
+def test_an_inbox_stamps_each_message_with_its_arrival_not_the_time_it_is_taken() -> None:
+    from fdrio.bus import Inbox
+
+    box = Inbox()
+    before = time.time_ns()
+    box.push("v/pose", b"p")
+    arrived = time.time_ns()
+    time.sleep(0.05)  # a consumer busy elsewhere (the logger compressing a chunk)
+    key, payload, stamp = box.get_stamped(0.0)
+    assert (key, payload) == ("v/pose", b"p") and before <= stamp <= arrived

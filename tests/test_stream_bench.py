@@ -52,3 +52,15 @@ def test_without_receive_times_the_publish_time_is_the_sensor_time(tmp_path: Pat
     log.close()
     (message,) = list(RunLogReader(tmp_path / "plain.mcap").messages())
     assert message.publish_time_ns == message.log_time_ns == 5_000_000_000
+
+
+def test_the_recorder_logs_the_arrival_time_it_is_given(tmp_path: Path) -> None:
+    from fdrio.mcaplog import RunLogReader
+    from fdrio.services.logger import LogRecorder
+
+    path = tmp_path / "run.mcap"
+    recorder = LogRecorder(RunLogWriter(path), preview_every=0)
+    recorder.record(Keys(VEHICLE).scan, encode(_scan(0, 100.0)), received_ns=1_700_000_000_123_456_789)
+    recorder.close()
+    (message,) = RunLogReader(path).messages()
+    assert message.publish_time_ns == 1_700_000_000_123_456_789 and message.log_time_ns == 100 * 10**9
