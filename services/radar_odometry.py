@@ -83,7 +83,9 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
             bus.subscribe(bus.keys.scan, scans.push)
             out = bus.publisher(bus.keys.odom_radar)
             eos_pub = bus.publisher(bus.keys.eos, control=True)
-            bus.announce()
+            if not registrar.wait_ready():
+                print("radar_odometry: the registration workers did not start in time; going on without waiting", file=sys.stderr)
+            bus.announce()  # only now: the replay waits for this token, so no scan waits for a worker to start
             bus.start_status()
             loop = _Loop(config, bus, registrar, out)
             bus.wait_for_memory()

@@ -38,8 +38,21 @@ def test_turn_is_none_where_the_imu_does_not_cover_the_pair() -> None:
     gyro = GyroIntegral.of(t, np.ones_like(t))
     assert gyro.turn(0.1, 0.4) == pytest.approx(0.3)
     assert gyro.turn(0.4, 0.8) is None  # across the dropout
-    assert gyro.turn(-0.1, 0.3) is None  # before the first sample
-    assert gyro.turn(1.9, 2.1) is None  # after the last
+    assert gyro.turn(-0.1, 0.3) is None  # more than max_gap (0.05 s) before the first sample
+    assert gyro.turn(1.9, 2.1) is None  # and after the last
+
+
+def test_a_pair_just_beyond_the_clipped_imu_holds_the_edge_rate() -> None:
+    # the IMU is clipped to the radar span: the first scan lies up to an IMU
+    # period before the first sample, the last one after the last sample
+    t = np.arange(0.004, 1.0, 0.01)
+    wz = 0.3 + 0.1 * t
+    gyro = GyroIntegral.of(t, wz)
+    expected_inside = 0.3 * (0.5 - t[0]) + 0.05 * (0.5**2 - t[0] ** 2)
+    assert gyro.turn(0.0, 0.5) == pytest.approx(wz[0] * t[0] + expected_inside, abs=1e-12)
+    expected_end = 0.3 * (t[-1] - 0.5) + 0.05 * (t[-1] ** 2 - 0.25) + wz[-1] * (1.0 - t[-1])
+    assert gyro.turn(0.5, 1.0) == pytest.approx(expected_end, abs=1e-12)
+    assert gyro.turn(-0.05, 0.5) is None and gyro.turn(0.5, t[-1] + 0.051) is None
 
 
 def test_samples_out_of_order_or_not_finite_are_dropped() -> None:

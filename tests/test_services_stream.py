@@ -146,10 +146,10 @@ def test_streamed_run_equals_the_offline_run(
     assert [s.seq for s in imu] == list(range(offline.n_imu))
     assert [p.seq for p in poses] == list(range(offline.n_scans + offline.n_imu))
     assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == n_scans - 1
-    # the default preset turns the pairs by the gyro (the IMU is clipped to the
-    # radar span, so the first and the last pair lack a sample beyond them)
+    # the default preset turns the pairs by the gyro, the first and the last
+    # pair too (the IMU is clipped to the radar span: the rate is held there)
     expected = "gyro" if config.radar.gyro_prior else "radar"
-    assert [o.rotation_source for o in odom if o.kind == "measurement"][1:-1] == [expected] * (n_scans - 3)
+    assert [o.rotation_source for o in odom if o.kind == "measurement"] == [expected] * (n_scans - 1)
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses

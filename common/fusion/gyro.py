@@ -9,10 +9,15 @@ instants; no bias is removed: a few thousandths of a degree per pair, far
 below what turns a 640 px image by a visible amount, and the radar's
 translation is insensitive to it.
 
-Coverage: a turn is only returned where the samples bracket both instants and
-no gap between consecutive samples exceeds ``max_gap``; otherwise ``None``,
-and the registration falls back to the radar's own rotation (an IMU that
-drops out must not stop the odometry).
+Coverage: a turn is only returned where no gap between consecutive samples
+exceeds ``max_gap`` and neither instant lies more than ``max_gap`` beyond the
+first or the last sample (there the rate is held: the IMU is clipped to the
+radar span, as the paper does, so the first and the last scan of every run
+lie up to one IMU period outside it; their pairs used to fall back to the
+radar's rotation, and at the start of a run that one pair taught the filter's
+gyro bias the radar's error); otherwise ``None``, and the registration falls
+back to the radar's own rotation (an IMU that drops out must not stop the
+odometry).
 """
 
 from __future__ import annotations
@@ -90,15 +95,20 @@ class GyroIntegral:
         return self._t[i0:i1].copy(), self._wz[i0:i1].copy()
 
     def covers(self, t0: float, t1: float) -> bool:
-        """Whether the samples bracket ``[t0, t1]`` with no gap over ``max_gap``."""
-        if self._t.size < 2 or t0 < self._t[0] or t1 > self._t[-1]:
+        """Whether the samples cover ``[t0, t1]``: no gap over ``max_gap``,
+        and neither end more than ``max_gap`` beyond the samples."""
+        if self._t.size < 2 or t0 < self._t[0] - self.max_gap or t1 > self._t[-1] + self.max_gap:
             return False
         i0 = max(int(np.searchsorted(self._t, t0, side="right")) - 1, 0)
         i1 = min(int(np.searchsorted(self._t, t1, side="left")), self._t.size - 1)
         return bool(np.max(np.diff(self._t[i0 : i1 + 1]), initial=0.0) <= self.max_gap)
 
     def _at(self, t: float) -> float:
-        """The integral from the first sample to ``t`` (within the samples)."""
+        """The integral from the first sample to ``t`` (the rate held before the first and after the last)."""
+        if t <= self._t[0]:
+            return float(self._wz[0] * (t - self._t[0]))
+        if t >= self._t[-1]:
+            return float(self._cumulative[-1] + self._wz[-1] * (t - self._t[-1]))
         i = int(np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, self._t.size - 2))
         h = self._t[i + 1] - self._t[i]
         tau = t - self._t[i]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import multiprocessing
 import queue
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,10 +124,20 @@ class _WorkerState:
         return StreamResult(task.dispatch, header, prepared.timestamp, measurement, "")
 
 
-def _serve(config: RadarConfig, tasks: Any, results: Any) -> None:
-    """A worker process: tasks in, results out, until a ``None`` task."""
+#: cartesian resolution a worker warms its front end at before the run's own is
+#: known (the FFT plans depend on the image size only, so they carry over)
+WARM_UP_RESOLUTION = 0.25
+#: seconds to wait for the workers to start (spawned: each imports numpy,
+#: OpenCV and FFTW first, seconds on a loaded machine)
+WORKER_START_TIMEOUT_S = 60.0
+
+
+def _serve(config: RadarConfig, tasks: Any, results: Any, ready: Any) -> None:
+    """A worker process: warm up, say ``ready``, then tasks in, results out, until a ``None`` task."""
     exit_with_parent()
     state = _WorkerState(config)
+    state.odometry(WARM_UP_RESOLUTION)  # the FFT plans and the front end's tables, before any scan waits on them
+    ready.set()
     while (task := tasks.get()) is not None:
         result = state.handle(task)
         if result is not None:
@@ -146,7 +157,11 @@ class StreamRegistrar:
         context = multiprocessing.get_context("spawn")
         self._results: Any = context.Queue()
         self._tasks = [context.Queue() for _ in range(workers)]
-        self._processes = [context.Process(target=_serve, args=(config, q, self._results), daemon=True) for q in self._tasks]
+        self._ready = [context.Event() for _ in range(workers)]
+        self._processes = [
+            context.Process(target=_serve, args=(config, q, self._results, ready), daemon=True)
+            for q, ready in zip(self._tasks, self._ready)
+        ]
         for process in self._processes:
             process.start()
         self._dispatched = 0
@@ -155,6 +170,14 @@ class StreamRegistrar:
         self._partner: tuple[int, bytes, NDArray[np.float64], NDArray[np.float64]] | None = None
         self._done: dict[int, StreamResult] = {}
         self._next = 0
+
+    def wait_ready(self, timeout: float = WORKER_START_TIMEOUT_S) -> bool:
+        """Block until every worker has started and warmed up (False: not
+        within ``timeout``). Why: a service that says it is alive before its
+        workers can register makes the first scans of a live run wait a
+        second or more for Python to start, or drops them."""
+        deadline = time.monotonic() + timeout
+        return all(ready.wait(max(0.0, deadline - time.monotonic())) for ready in self._ready)
 
     @property
     def in_flight(self) -> int:
