@@ -354,4 +354,11 @@ def markdown(report: dict) -> str:
                   f"| lossless, --rate 0 (whole sequence) | {st['lossless_scans']} | {st['lossless_scans_per_s']:.1f} scans/s |",
                   f"| live, real time (first {st['live_seconds']:.0f} s) | {st['live_scans_with_pose']} of {st['live_scans']} "
                   f"| scan in to pose out p50 {st['live_latency_ms_p50']:.1f} ms, p99 {st['live_latency_ms_p99']:.1f} ms |"]
+        if st.get("lossless_cpu_s"):
+            n = max(st["lossless_scans"], 1)
+            lines += ["", "CPU of the lossless run per service, its workers included (sampled from /proc):", "",
+                      "| service | CPU s | CPU ms per scan |", "|---|---|---|"]
+            lines += [f"| {name} | {sec:.1f} | {1e3 * sec / n:.1f} |" for name, sec in st["lossless_cpu_s"].items()]
+            total = sum(st["lossless_cpu_s"].values())
+            lines += [f"| all four | {total:.1f} | {1e3 * total / n:.1f} |"]
     return "\n".join(lines) + "\n"

@@ -7,6 +7,8 @@ processes, Zenoh included, without touching the services:
 
 * throughput (lossless, ``--rate 0``): scans per second from the first scan
   message to the last scan's pose;
+* where the CPU goes (lossless): each service's CPU seconds, its workers
+  included, sampled from ``/proc`` while the run goes on (:class:`ServiceCpu`);
 * latency (live, real time): for every scan, from its message reaching the
   logger to the fused pose at the scan's time reaching it (scan in, pose out),
   reported as p50 / p99. The scan's own publication is a hop earlier than its
@@ -20,7 +22,9 @@ written with the dataset's own writer), since it runs in real time.
 from __future__ import annotations
 
 import copy
+import os
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +34,7 @@ from .datasets.base import RadarScan, SequenceReader
 from .datasets.registry import open_sequence, writer_for
 from .mcaplog import RunLogReader
 from .messages import Keys, Pose, Scan, decode
+from .supervise import descendants, service_name, tree_cpu_seconds
 
 
 def log_times(mcap: Path, vehicle: str) -> tuple[dict[float, int], dict[float, int]]:
@@ -87,10 +92,12 @@ def bench_stream(sequence: Path, config: FdrioConfig, live_seconds: float = 30.0
     its first ``live_seconds``, each through ``fdrio up``'s four processes."""
     out: dict = {"sequence": str(sequence), "workers": config.stream.workers}
     with tempfile.TemporaryDirectory(prefix="fdrio-bench-stream-") as tmp:
-        lossless = _run(sequence, config, "lossless", 0.0, Path(tmp) / "lossless", timeout)
+        with ServiceCpu() as cpu:
+            lossless = _run(sequence, config, "lossless", 0.0, Path(tmp) / "lossless", timeout)
         scans, poses = log_times(lossless, config.stream.vehicle)
         out["lossless_scans"] = sum(t in poses for t in scans)
         out["lossless_scans_per_s"] = throughput(scans, poses)
+        out["lossless_cpu_s"] = dict(sorted(cpu.seconds.items()))
         short = first_seconds(open_sequence(sequence), live_seconds, Path(tmp) / "short")
         scans, poses = log_times(_run(short, config, "live", 1.0, Path(tmp) / "live", timeout), config.stream.vehicle)
         latency = latencies_ms(scans, poses)
@@ -100,6 +107,36 @@ def bench_stream(sequence: Path, config: FdrioConfig, live_seconds: float = 30.0
         out["live_latency_ms_p50"] = float(np.percentile(latency, 50)) if latency.size else float("nan")
         out["live_latency_ms_p99"] = float(np.percentile(latency, 99)) if latency.size else float("nan")
     return out
+
+
+class ServiceCpu:
+    """CPU seconds of every ``fdrio service NAME`` process below this one,
+    each with its workers, sampled every ``every_s`` while the block runs.
+
+    Why sampled: the services end on their own, and a process's CPU time
+    can only be read while it exists; what a service spends after the last
+    sample (at most ``every_s``, its shutdown) is not counted.
+    """
+
+    def __init__(self, every_s: float = 0.25) -> None:
+        self.every_s = every_s
+        self.seconds: dict[str, float] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="service-cpu", daemon=True)
+
+    def __enter__(self) -> "ServiceCpu":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self.every_s):
+            for pid in descendants(os.getpid()):
+                if (name := service_name(pid)) is not None:
+                    self.seconds[name] = max(self.seconds.get(name, 0.0), tree_cpu_seconds(pid))
 
 
 def _run(sequence: Path, config: FdrioConfig, mode: str, rate: float, out: Path, timeout: float) -> Path:

@@ -134,6 +134,25 @@ def tree_rss_bytes(pid: int) -> int:
     return sum(rss_bytes(p) or 0 for p in (pid, *descendants(pid)))
 
 
+def cpu_seconds(pid: int, *, reaped_children: bool = True) -> float:
+    """User + system CPU seconds of a process (0 when it is gone), with
+    those of its children that ended and were waited for unless told not."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return 0.0
+    fields = stat[stat.rindex(")") + 2 :].split()  # fields from the state (3rd) on
+    ticks = sum(int(v) for v in fields[11 : 15 if reaped_children else 13])  # utime, stime, cutime, cstime
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
+def tree_cpu_seconds(pid: int) -> float:
+    """CPU seconds of a process and every process below it, living or ended
+    (a service and its workers: a worker's time moves into its parent's
+    once it is waited for)."""
+    return cpu_seconds(pid) + sum(cpu_seconds(p, reaped_children=False) for p in descendants(pid))
+
+
 def command_line(pid: int) -> list[str]:
     """The argv of a process (empty when it is gone)."""
     try:

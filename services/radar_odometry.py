@@ -185,6 +185,7 @@ class _Loop:
             self.imu_seen = max(self.imu_seen, message.seq)
         elif isinstance(message, Init) and self.init is None:
             self.init = message
+            self.registrar.warm_up(message.resolution)
             self.bus.stats.state = "running"
         elif isinstance(message, Eos) and message.source == "replay":
             self.eos = True

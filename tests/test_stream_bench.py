@@ -5,6 +5,7 @@ receive times gives known throughput and latencies."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -64,3 +65,24 @@ def test_the_recorder_logs_the_arrival_time_it_is_given(tmp_path: Path) -> None:
     recorder.close()
     (message,) = RunLogReader(path).messages()
     assert message.publish_time_ns == 1_700_000_000_123_456_789 and message.log_time_ns == 100 * 10**9
+
+
+def test_service_cpu_counts_each_service_with_its_workers() -> None:
+    import subprocess
+    import sys
+
+    from fdrio.stream_bench import ServiceCpu
+
+    # a "service" that burns 0.4 s itself and 0.4 s in a worker, then idles
+    burn = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.4: pass\n"
+    code = (f"import subprocess, sys, time\n{burn}"
+            f"w = subprocess.Popen([sys.executable, '-c', {burn!r} + 'time.sleep(3)'])\ntime.sleep(3)\nw.kill()")
+    with ServiceCpu(every_s=0.1) as cpu:
+        service = subprocess.Popen([sys.executable, "-c", code, "service", "dummy"])
+        try:
+            time.sleep(2.0)
+        finally:
+            service.kill()
+            service.wait()
+    assert set(cpu.seconds) == {"dummy"}
+    assert 0.7 <= cpu.seconds["dummy"] <= 1.5

@@ -65,6 +65,13 @@ class StreamTask:
 
 
 @dataclass(frozen=True)
+class WarmUp:
+    """Build the front end for a run's resolution now (its init came), not at its first scan."""
+
+    resolution: float
+
+
+@dataclass(frozen=True)
 class StreamResult:
     """What the worker made of one task (partner-only tasks give none)."""
 
@@ -139,6 +146,9 @@ def _serve(config: RadarConfig, tasks: Any, results: Any, ready: Any) -> None:
     state.odometry(WARM_UP_RESOLUTION)  # the FFT plans and the front end's tables, before any scan waits on them
     ready.set()
     while (task := tasks.get()) is not None:
+        if isinstance(task, WarmUp):
+            state.odometry(task.resolution)
+            continue
         result = state.handle(task)
         if result is not None:
             results.put(result)
@@ -178,6 +188,13 @@ class StreamRegistrar:
         second or more for Python to start, or drops them."""
         deadline = time.monotonic() + timeout
         return all(ready.wait(max(0.0, deadline - time.monotonic())) for ready in self._ready)
+
+    def warm_up(self, resolution: float) -> None:
+        """Have every worker build its front end for ``resolution`` before the
+        first scan arrives (tens of ms each: the first scan of a live run
+        would wait for it)."""
+        for tasks in self._tasks:
+            tasks.put(WarmUp(resolution))
 
     @property
     def in_flight(self) -> int:
