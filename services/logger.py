@@ -10,10 +10,11 @@ preview image. The fused events reach the viewer channels (``/tf``,
 at most ``stream.view_hz`` times a second between (:class:`ViewRate`); the raw
 channels hold every message. The logger also holds the run's memory (the
 newest message of every key, :class:`fdrio.bus.LatestValues`) for restarted
-services to recall, fed from the messages it records. The file is finished on the final end-of-stream
-marker (then the process exits 0, which tells the launcher it is done) and on
-SIGINT/SIGTERM. After the final marker it keeps recording for ``--drain-s``
-(the services publish their final status just after their end of stream).
+services to recall, fed from the messages it records. The file is finished
+on the final end-of-stream marker (then the process exits 0, which tells the
+launcher it is done) and on SIGINT/SIGTERM. After the final marker it keeps
+recording for ``--drain-s`` (the services publish their final status just
+after their end of stream).
 
 Run: ``fdrio service logger --out logs/run.mcap [--vehicle demo]`` (or
 ``python -m fdrio.services.logger ...``).
@@ -46,15 +47,13 @@ from fdrio.ros2.view import RosView
 _WALL_CLOCK = (Status, Eos)
 #: the pose trail holds the poses at the last TRAIL_SCANS scans (100 s at 4 Hz) and is
 #: logged at every TRAIL_EVERY-th scan: bounded messages, about one a second
+TRAIL_SCANS = 400
+TRAIL_EVERY = 4
 #: live mode: raw scans waiting to be written at most (about 1.4 MB each)
 LIVE_SCANS_QUEUED = 16
 #: live mode: IMU samples, states, poses or radar outputs waiting at most, each
 #: key (a few hundred bytes each; 5 s of IMU-rate messages at 20 x real time)
 LIVE_MESSAGES_QUEUED = 20_000
-TRAIL_SCANS = 400
-TRAIL_EVERY = 4
-
-
 #: slack of the view period: float sensor times of ~1.6e9 s carry ~0.2 us steps
 VIEW_TOLERANCE_S = 1e-6
 
