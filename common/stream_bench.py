@@ -34,7 +34,7 @@ from .datasets.base import RadarScan, SequenceReader
 from .datasets.registry import open_sequence, writer_for
 from .mcaplog import RunLogReader
 from .messages import Keys, Pose, Scan, decode
-from .supervise import descendants, service_name, tree_cpu_seconds
+from .supervise import services_below, tree_cpu_seconds
 
 
 def log_times(mcap: Path, vehicle: str) -> tuple[dict[float, int], dict[float, int]]:
@@ -134,9 +134,8 @@ class ServiceCpu:
 
     def _watch(self) -> None:
         while not self._stop.wait(self.every_s):
-            for pid in descendants(os.getpid()):
-                if (name := service_name(pid)) is not None:
-                    self.seconds[name] = max(self.seconds.get(name, 0.0), tree_cpu_seconds(pid))
+            for name, pid in services_below(os.getpid()).items():
+                self.seconds[name] = max(self.seconds.get(name, 0.0), tree_cpu_seconds(pid))
 
 
 def _run(sequence: Path, config: FdrioConfig, mode: str, rate: float, out: Path, timeout: float) -> Path:

@@ -153,6 +153,12 @@ def tree_cpu_seconds(pid: int) -> float:
     return cpu_seconds(pid) + sum(cpu_seconds(p, reaped_children=False) for p in descendants(pid))
 
 
+def services_below(pid: int) -> dict[str, int]:
+    """``{NAME: pid}`` of every ``fdrio service NAME`` process below ``pid``
+    (their worker processes are below them, not listed)."""
+    return {name: child for child in descendants(pid) if (name := service_name(child)) is not None}
+
+
 def command_line(pid: int) -> list[str]:
     """The argv of a process (empty when it is gone)."""
     try:

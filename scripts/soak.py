@@ -41,7 +41,7 @@ from fdrio.datasets.registry import open_sequence, writer_for
 from fdrio.mcaplog import RunLogReader
 from fdrio.messages import Eos, Keys, OdomRadar, Status, decode
 from fdrio.services.launcher import log_files
-from fdrio.supervise import descendants, service_name, tree_rss_bytes
+from fdrio.supervise import services_below, tree_rss_bytes
 
 #: cruise speeds are 6-20 m/s with stops: 14 m of route per second of drive is enough
 ROUTE_M_PER_S = 14.0
@@ -120,7 +120,7 @@ def make_drive(data: Path, minutes: float, tile_seconds: float | None, seed: int
 
 def _sample(root_pid: int) -> dict[str, int]:
     """RSS of each service, its worker processes included."""
-    return {name: tree_rss_bytes(pid) for pid in descendants(root_pid) if (name := service_name(pid)) is not None}
+    return {name: tree_rss_bytes(pid) for name, pid in services_below(root_pid).items()}
 
 
 def _slope_mb_per_hour(samples: list[tuple[float, int]]) -> float:

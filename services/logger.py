@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdrio import __version__
-from fdrio.bus import Bus, LatestValues, add_bus_arguments, settings_from_args, stop_on_signals
+from fdrio.bus import Bus, Inbox, LatestValues, ServiceStats, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.base import RadarScan
@@ -54,6 +54,9 @@ LIVE_SCANS_QUEUED = 16
 #: live mode: IMU samples, states, poses or radar outputs waiting at most, each
 #: key (a few hundred bytes each; 5 s of IMU-rate messages at 20 x real time)
 LIVE_MESSAGES_QUEUED = 20_000
+#: the status counters are brought up to date whenever the inbox is empty and
+#: at least every COUNTS_EVERY messages (not after every one: the logger's hot path)
+COUNTS_EVERY = 512
 #: slack of the view period: float sensor times of ~1.6e9 s carry ~0.2 us steps
 VIEW_TOLERANCE_S = 1e-6
 
@@ -239,6 +242,17 @@ class LogRecorder:
         return np.clip(self._polar(scan) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
+def _report(stats: ServiceStats, recorder: LogRecorder, inbox: Inbox, log: RunLogWriter, scan_key: str) -> None:
+    """The counters the logger's status carries (the replay's credit reads ``scan_seq``)."""
+    stats.set("durable", log.durable_messages)  # acknowledged: in the file
+    for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
+        stats.set(name, getattr(recorder, name))
+    stats.set("queued", inbox.waiting)
+    scans_not_logged = inbox.dropped_by_key.get(scan_key, 0)
+    stats.set("scans_not_logged", scans_not_logged)
+    stats.set("messages_not_logged", inbox.dropped - scans_not_logged)
+
+
 def run(args: argparse.Namespace) -> int:
     """Subscribe, record until the final end of stream or a signal, finish the file."""
     config = load_config(args.config)
@@ -273,17 +287,10 @@ def run(args: argparse.Namespace) -> int:
                 if sync_every and time.monotonic() >= next_sync:
                     log.sync()
                     next_sync = time.monotonic() + sync_every
-                bus.stats.set("durable", log.durable_messages)  # acknowledged: in the file
-                if item is None:
-                    continue
-                if recorder.record(*item) and end is None:
+                if item is not None and recorder.record(*item) and end is None:
                     end = time.monotonic() + args.drain_s  # the services' final status follows their end of stream
-                for name in ("received", "rejected", "poses", "bad_poses", "previews", "preview_errors", "scan_seq"):
-                    bus.stats.set(name, getattr(recorder, name))
-                bus.stats.set("queued", inbox.waiting)
-                not_logged = inbox.dropped_by_key
-                bus.stats.set("scans_not_logged", not_logged.get(keys.scan, 0))
-                bus.stats.set("messages_not_logged", inbox.dropped - not_logged.get(keys.scan, 0))
+                if item is None or inbox.waiting == 0 or recorder.received % COUNTS_EVERY == 0:
+                    _report(bus.stats, recorder, inbox, log, keys.scan)
         finally:
             bus.stats.state = "stopped" if end is None else "done"
             bus.close()

@@ -143,7 +143,7 @@ def _serve(config: RadarConfig, tasks: Any, results: Any, ready: Any) -> None:
     """A worker process: warm up, say ``ready``, then tasks in, results out, until a ``None`` task."""
     exit_with_parent()
     state = _WorkerState(config)
-    state.odometry(WARM_UP_RESOLUTION)  # the FFT plans and the front end's tables, before any scan waits on them
+    RadarOdometry(config, WARM_UP_RESOLUTION)  # imports, FFT plans (FFTW keeps them), then dropped: the run's own comes with its init
     ready.set()
     while (task := tasks.get()) is not None:
         if isinstance(task, WarmUp):
