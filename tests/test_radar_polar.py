@@ -3,6 +3,7 @@ the range offset, the crossover, and errors for malformed scans."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -93,6 +94,26 @@ def test_returns_beyond_the_last_bin_are_zero():
     short = make_scan(uniform_azimuths(), power[:, :200])  # 40 m
     image = to_cart(short)
     assert image[0, 150] == 0.0 and image[150, 150] == pytest.approx(1.0)
+
+
+def _full_width_reference(to_cart: PolarToCartesian, scan: RadarScan) -> np.ndarray:
+    """The warp over every range bin (what the converter did before it
+    stopped converting the bins no pixel reads)."""
+    power = scan.power.astype(np.float32) * np.float32(1.0 / 255.0)
+    padded = np.concatenate((power[-1:], power, power[:1]), axis=0)
+    u = to_cart._range_map(scan.range_resolution, scan.range_offset)
+    v = to_cart._azimuth_map(scan.azimuths, scan.source)
+    return cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
+def test_bins_beyond_the_image_corner_are_skipped_without_changing_a_pixel():
+    rng = np.random.default_rng(5)
+    to_cart = PolarToCartesian(101, 0.5)  # corner at 35.36 m = bin 176.8: bins 0..177 of 500 are read
+    for n_bins in (N_BINS, 150, N_BINS):  # a short scan in between resizes the kept buffer
+        scan = make_scan(uniform_azimuths(0.01), rng.integers(0, 256, (N_AZ, n_bins), dtype=np.uint8))
+        image = to_cart(scan)
+        assert np.array_equal(image, _full_width_reference(to_cart, scan))
+    assert to_cart._buffer is not None and to_cart._buffer.shape == (N_AZ + 2, 178)
 
 
 def test_non_increasing_azimuths_are_an_error_naming_the_scan():

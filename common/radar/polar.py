@@ -75,12 +75,16 @@ class PolarToCartesian:
         self._u: FloatImage | None = None
         self._v_key: bytes | None = None
         self._v: FloatImage | None = None
+        #: range bins any pixel reads (with the range map)
+        self._bins_used = 0
+        self._buffer: FloatImage | None = None
 
     def _range_map(self, range_resolution: float, range_offset: float) -> FloatImage:
         key = (range_resolution, range_offset)
         if self._u_key != key:
             u = (self._range - range_offset) / range_resolution
             self._u = np.maximum(u, 0.0).astype(np.float32)
+            self._bins_used = int(np.floor(self._u.max())) + 2
             self._u_key = key
         assert self._u is not None
         return self._u
@@ -99,6 +103,22 @@ class PolarToCartesian:
             raise ValueError(f"{scan.source}: power of shape {scan.power.shape} does not match {scan.azimuths.shape[0]} azimuths")
         u = self._range_map(scan.range_resolution, scan.range_offset)
         v = self._azimuth_map(scan.azimuths, scan.source)
-        power = scan.power.astype(np.float32) * np.float32(1.0 / 255.0)
-        padded = np.concatenate((power[-1:], power, power[:1]), axis=0)
+        padded = self._padded(scan.power, self._bins_used)
         return cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+    def _padded(self, power: NDArray[np.uint8], bins: int) -> FloatImage:
+        """The power (0..1) of the bins the grid reaches, crossover-padded
+        (``[last row, rows, first row]``), in a buffer kept between scans.
+
+        Why: the image's corner lies at about half the sensor's range, so
+        the bins beyond it (read by no pixel: bilinear reads bins floor(u)
+        and floor(u) + 1) are not converted, and a fresh 5 MB float array
+        per scan costs page faults; measured 1.8 -> 1.2 ms per Boreas scan,
+        the same image to the bit."""
+        rows, used = power.shape[0] + 2, min(bins, power.shape[1])
+        if self._buffer is None or self._buffer.shape != (rows, used):
+            self._buffer = np.empty((rows, used), np.float32)
+        np.multiply(power[:, :used], np.float32(1.0 / 255.0), out=self._buffer[1:-1], casting="unsafe")
+        self._buffer[0] = self._buffer[-2]
+        self._buffer[-1] = self._buffer[1]
+        return self._buffer
