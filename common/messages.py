@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 
 #: bumped whenever a field changes meaning, is added or removed
 #: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
-#: version 4 ``OdomRadar.rotation_source``)
-SCHEMA_VERSION = 4
+#: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``)
+SCHEMA_VERSION = 5
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -117,7 +117,16 @@ class Init(Message):
 
 @dataclass(frozen=True)
 class Scan(Message):
-    """One decoded radar sweep (``t`` = RadarScan.timestamp, the middle azimuth).
+    """One radar sweep (``t`` = RadarScan.timestamp, the middle azimuth),
+    decoded (``power`` and the azimuth arrays) or as its file stores it
+    (``encoded``, the file's bytes, with ``encoding`` the dataset format that
+    decodes them and ``source`` the file's name; the arrays empty).
+
+    Why both: a replay forwards the dataset's PNG as stored, so the decoding
+    runs in the odometry's worker processes, not in the replay, and the
+    logger records the file without compressing 1.3 MB of raw power again
+    (measured: 7 ms of zstd per scan); a driver on a vehicle sends decoded
+    sweeps.
 
     ``error`` non-empty means the replay could not read the file: the arrays are
     empty and the odometry answers with an explicit "none" measurement, as the
@@ -137,6 +146,8 @@ class Scan(Message):
     range_offset: float = 0.0
     source: str = ""
     error: str = ""
+    encoded: bytes = field(default=b"", metadata={"since": 5})
+    encoding: str = field(default="", metadata={"since": 5})
 
     def check(self) -> None:
         n_az = self.power.shape[0]
@@ -145,7 +156,9 @@ class Scan(Message):
                 f"{self.SCHEMA}: power has {n_az} azimuth rows but azimuths {self.azimuths.shape} "
                 f"and azimuth_times {self.azimuth_times.shape}"
             )
-        if not self.error and n_az == 0:
+        if self.encoded and (n_az or not self.encoding or not self.source):
+            raise MessageError(f"{self.SCHEMA}: an encoded scan needs its encoding and source and no decoded power")
+        if not self.error and not n_az and not self.encoded:
             raise MessageError(f"{self.SCHEMA}: empty scan without an error")
 
 
@@ -335,6 +348,8 @@ def _check_scalar(schema: str, name: str, value: Any, kind: Any, finite: bool) -
         return value
     if kind is str and isinstance(value, str):
         return value
+    if kind is bytes and isinstance(value, bytes):
+        return value
     if kind == dict[str, int] and isinstance(value, dict) and all(
         isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) for k, v in value.items()
     ):
@@ -342,7 +357,7 @@ def _check_scalar(schema: str, name: str, value: Any, kind: Any, finite: bool) -
     raise MessageError(f"{schema}.{name}: expected {getattr(kind, '__name__', kind)}, got {type(value).__name__}")
 
 
-_SCALAR_TYPES = {"float": float, "int": int, "bool": bool, "str": str, "dict[str, int]": dict[str, int]}
+_SCALAR_TYPES = {"float": float, "int": int, "bool": bool, "str": str, "bytes": bytes, "dict[str, int]": dict[str, int]}
 
 
 def _suffix(key: str) -> str:

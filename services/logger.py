@@ -37,9 +37,9 @@ from fdrio import __version__
 from fdrio.bus import Bus, Inbox, LatestValues, ServiceStats, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
-from fdrio.datasets.base import RadarScan
 from fdrio.mcaplog import FILTER_STATE_FIELDS, RunLogWriter, unused_path
 from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, State, Status, decode, is_final_eos
+from fdrio.pipeline.scan_messages import radar_scan_of
 from fdrio.radar.polar import PolarToCartesian
 from fdrio.ros2.view import RosView
 
@@ -226,7 +226,8 @@ class LogRecorder:
     def _log_preview(self, message: Scan) -> None:
         try:
             image = self._preview(message)
-        except ValueError:  # azimuths the polar warp cannot use: the raw scan is logged, no preview
+        except ValueError:  # stored bytes that do not decode (DatasetError), azimuths the polar
+            # warp cannot use: the scan is logged as it came, with no preview
             self.preview_errors += 1
             return
         self.log.radar_preview(message.t, image)
@@ -235,11 +236,7 @@ class LogRecorder:
     def _preview(self, message: Scan) -> NDArray[np.uint8]:
         if self._polar is None:
             self._polar = PolarToCartesian(self.preview_size, self._resolution)
-        scan = RadarScan(
-            message.t, message.azimuth_times, message.azimuths, message.power,
-            message.range_resolution, message.range_offset, message.source,
-        )
-        return np.clip(self._polar(scan) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        return np.clip(self._polar(radar_scan_of(message)) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
 def _report(stats: ServiceStats, recorder: LogRecorder, inbox: Inbox, log: RunLogWriter, scan_key: str) -> None:

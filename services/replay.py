@@ -1,8 +1,9 @@
 """The replay service: a recorded sequence onto the bus, in the offline order.
 
 It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
-uses), decodes each scan (a few ahead, in threads), and publishes the initial pose, the scans and the IMU
-samples, then an end-of-stream marker with the counts. Pacing: real time
+uses), reads each scan file (a few ahead, in threads; checked to be a whole
+file, not decoded: the scan travels as stored and the odometry's workers
+decode it), and publishes the initial pose, the scans and the IMU samples, then an end-of-stream marker with the counts. Pacing: real time
 (``stream.rate = 1``), k x real time, or as fast as the consumers take it
 (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
@@ -29,14 +30,14 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 
 from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
+from fdrio.datasets.base import DatasetError, SequenceReader
 from fdrio.datasets.registry import open_sequence
-from fdrio.messages import Eos, Imu, Init, MessageError, Scan, Status, decode, encode
+from fdrio.messages import Eos, Imu, Init, MessageError, Status, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
+from fdrio.pipeline.scan_messages import stored_scan_message
 from fdrio.pipeline.stream_registration import credit_window
 
 #: the services a replay waits for in lossless mode
@@ -138,17 +139,17 @@ def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> 
     return init, seqs[0], seqs[1], seqs[2]
 
 
-def _read(reader: SequenceReader, path: Path) -> RadarScan | str:
-    """One decoded scan, or the reason it could not be read."""
+def _read(reader: SequenceReader, path: Path) -> bytes | str:
+    """One scan file's bytes, or the reason it could not be read."""
     try:
-        return reader.read_scan(path)
+        return reader.read_scan_file(path)
     except DatasetError as err:
         return str(err)
 
 
-def _read_ahead(reader: SequenceReader, scans: list[ScanEvent], depth: int) -> Iterator[RadarScan | str]:
-    """The scans in order, decoded ``depth`` ahead in threads (PNG decoding
-    releases the GIL), so the disk and the decoder overlap the publishing."""
+def _read_ahead(reader: SequenceReader, scans: list[ScanEvent], depth: int) -> Iterator[bytes | str]:
+    """The scan files in order, read ``depth`` ahead in threads, so the disk
+    overlaps the publishing."""
     with ThreadPoolExecutor(max(1, depth)) as pool:
         pending = deque(pool.submit(_read, reader, e.path) for e in scans[:depth])
         for event in scans[depth:]:
@@ -156,16 +157,6 @@ def _read_ahead(reader: SequenceReader, scans: list[ScanEvent], depth: int) -> I
             pending.append(pool.submit(_read, reader, event.path))
         while pending:
             yield pending.popleft().result()
-
-
-def _scan_message(event: ScanEvent, scan: RadarScan | str, imu_before: int) -> Scan:
-    if isinstance(scan, str):
-        empty = np.zeros(0)
-        return Scan(event.seq, event.time, event.time, imu_before, np.zeros((0, 0), np.uint8), empty, empty, error=scan)
-    return Scan(
-        event.seq, scan.timestamp, event.time, imu_before, scan.power, scan.azimuths, scan.azimuth_times,
-        scan.range_resolution, scan.range_offset, scan.source or str(event.path),
-    )
 
 
 def run(
@@ -215,7 +206,7 @@ def run(
         if resumed is None:
             init_pub.put(init)
         started, paced_from, n_imu = time.monotonic(), None, 0
-        decoded = _read_ahead(reader, [e for e in scans if e.seq > last_scan], depth=2)
+        stored = _read_ahead(reader, [e for e in scans if e.seq > last_scan], depth=2)
         for event in events:
             if stop.is_set():
                 break
@@ -235,12 +226,12 @@ def run(
                 continue
             while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):
                 consumers.hold(stop, scan_pub.sent - 1)
-            message = _scan_message(event, next(decoded), n_imu)
+            message = stored_scan_message(event, next(stored), n_imu, reader.format_name)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
-        decoded.close()
+        stored.close()
         interrupted = stop.is_set()
         elapsed_ms = int(1000 * (time.monotonic() - started))
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))

@@ -13,13 +13,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from mcap.reader import make_reader
-
 from fdrio import messages as m
 from fdrio.bus import LatestValues
-from fdrio.mcaplog import POSE_TOPIC, PREVIEW_TOPIC, STATE_TOPIC, RunLogReader, RunLogWriter, read_poses, summarize
+from fdrio.datasets.registry import open_sequence
+from fdrio.mcaplog import (
+    POSE_TOPIC,
+    PREVIEW_TOPIC,
+    STATE_TOPIC,
+    RunLogReader,
+    RunLogWriter,
+    read_poses,
+    summarize,
+)
+from fdrio.pipeline.events import ScanEvent
+from fdrio.pipeline.scan_messages import stored_scan_message
 from fdrio.ros2.view import ODOM_TOPIC, TF_STATIC_TOPIC, TF_TOPIC
 from fdrio.services.logger import LogRecorder, ViewRate
+from mcap.reader import make_reader
 
 T0 = 1_630_000_000.0
 KEYS = m.Keys("t1")
@@ -139,6 +149,29 @@ def test_radar_preview_is_cartesian_with_forward_up(tmp_path: Path, azimuth: flo
     bright = np.argwhere(image > 128)
     assert len(bright) >= 6  # the target is about 3 m x 4 m: a few 1 m pixels
     np.testing.assert_allclose(bright.mean(axis=0), row_col, atol=3)
+
+
+def test_a_scan_stored_as_its_file_is_logged_as_it_came_and_previewed_like_its_decoded_self(
+    tmp_path: Path, oxford_tiny: Path
+) -> None:
+    reader = open_sequence(oxford_tiny)
+    path = reader.scan_paths()[0]
+    scan = reader.read_scan(path)
+    event = ScanEvent(0, scan.timestamp, path)
+    stored = m.encode(stored_scan_message(event, reader.read_scan_file(path), 0, "oxford"))
+    decoded = m.encode(m.Scan(0, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times,
+                              scan.range_resolution, scan.range_offset, str(path)))
+    images = []
+    for name, payload in (("stored", stored), ("decoded", decoded)):
+        log = tmp_path / f"{name}.mcap"
+        recorder = LogRecorder(RunLogWriter(log), preview_every=1)
+        recorder.record(KEYS.init, m.encode(m.Init(0, scan.timestamp, 0.0, 0.0, 0.0, "seq", "oxford", 0.5, 1, 0)))
+        recorder.record(KEYS.scan, payload)
+        recorder.close()
+        (_, _, raw), = make_reader(log.open("rb")).iter_messages(topics=[KEYS.scan])
+        assert raw.data == payload
+        images.append(_preview_image(log))
+    assert images[0].max() > 0 and np.array_equal(images[0], images[1])
 
 
 def test_a_scan_the_preview_cannot_warp_is_still_logged_and_counted(tmp_path: Path) -> None:

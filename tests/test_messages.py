@@ -27,6 +27,8 @@ EXAMPLES = [
     m.Init(0, 1.6e9, 1.0, -2.0, 0.3, "seq-a", "boreas", 0.2384, 10, 500),
     _scan(),
     m.Scan(4, 1.0, 1.1, 0, np.zeros((0, 0), np.uint8), np.zeros(0), np.zeros(0), error="radar/2.png: bad PNG"),
+    m.Scan(5, 1.0, 1.0, 0, np.zeros((0, 0), np.uint8), np.zeros(0), np.zeros(0), source="radar/3.png",
+           encoded=b"\x89PNG\r\n\x1a\n...", encoding="boreas"),
     m.Imu(7, 1.6e9 + 0.01, 0.01, -0.2, 0.05, 2),
     m.OdomRadar(2, 1.5, "none", 30),
     m.OdomRadar(3, 1.75, "measurement", 40, 1.5, 5.0, 0.1, 0.02, 0.8, True, 1.25, 0.025, 0.005, 0.8, 0.01),
@@ -74,25 +76,36 @@ def _array_map(array: np.ndarray) -> dict:
     [
         (b"\xc1garbage", "msgpack"),
         (msgpack.packb([1, 2, 3]), "not a msgpack map"),
-        (_tampered(EXAMPLES[3], schema="fdrio.Lidar"), "unknown schema"),
-        (_tampered(EXAMPLES[3], version=m.SCHEMA_VERSION + 1), "version"),
-        (_tampered(EXAMPLES[3], wz="fast"), "Imu.wz"),
-        (_tampered(EXAMPLES[3], radar_before=1.5), "radar_before"),
-        (_tampered(EXAMPLES[3], colour=1), "unknown field"),
+        (_tampered(EXAMPLES[4], schema="fdrio.Lidar"), "unknown schema"),
+        (_tampered(EXAMPLES[4], version=m.SCHEMA_VERSION + 1), "version"),
+        (_tampered(EXAMPLES[4], wz="fast"), "Imu.wz"),
+        (_tampered(EXAMPLES[4], radar_before=1.5), "radar_before"),
+        (_tampered(EXAMPLES[4], colour=1), "unknown field"),
         (msgpack.packb({"schema": "fdrio.Imu", "version": m.SCHEMA_VERSION, "seq": 1, "t": 0.0}), "missing field"),
-        (_tampered(EXAMPLES[6], state=_array_map(np.zeros(4))), r"shape \(5,\)"),
-        (_tampered(EXAMPLES[6], state=_array_map(np.zeros(5, np.float32))), "dtype"),
-        (_tampered(EXAMPLES[6], state=_array_map(np.zeros((5, 1)))), "1-d shape"),
+        (_tampered(EXAMPLES[7], state=_array_map(np.zeros(4))), r"shape \(5,\)"),
+        (_tampered(EXAMPLES[7], state=_array_map(np.zeros(5, np.float32))), "dtype"),
+        (_tampered(EXAMPLES[7], state=_array_map(np.zeros((5, 1)))), "1-d shape"),
         (_tampered(EXAMPLES[1], power=_array_map(np.zeros((7, 16), np.uint8))), "azimuth rows"),
         (_tampered(EXAMPLES[1], power={"dtype": "|u1", "shape": [8, 16], "data": b"short"}), "data bytes"),
         (_tampered(EXAMPLES[1], power={"dtype": "no-such", "shape": [8, 16], "data": b""}), "dtype"),
-        (_tampered(EXAMPLES[4], kind="maybe"), "kind"),
-        (_tampered(EXAMPLES[8], counts={"a": "b"}), "counts"),
+        (_tampered(EXAMPLES[5], kind="maybe"), "kind"),
+        (_tampered(EXAMPLES[9], counts={"a": "b"}), "counts"),
+        (_tampered(EXAMPLES[3], encoded="text, not bytes"), "Scan.encoded"),
+        (_tampered(EXAMPLES[3], encoding=""), "encoded scan needs its encoding"),
+        (_tampered(EXAMPLES[1], encoded=b"png", encoding="boreas"), "no decoded power"),
     ],
 )
 def test_bad_payloads_raise_message_error_naming_the_problem(payload: bytes, reason: str) -> None:
     with pytest.raises(m.MessageError, match=reason):
         m.decode(payload)
+
+
+def test_a_version_4_scan_without_the_stored_file_fields_still_reads() -> None:
+    raw = msgpack.unpackb(m.encode(_scan()), raw=False)
+    raw["version"] = 4
+    del raw["encoded"], raw["encoding"]
+    back = m.decode(msgpack.packb(raw, use_bin_type=True))
+    assert (back.encoded, back.encoding) == (b"", "") and np.array_equal(back.power, _scan().power)
 
 
 def test_encode_refuses_an_inconsistent_message() -> None:

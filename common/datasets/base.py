@@ -165,9 +165,25 @@ class SequenceReader(abc.ABC):
     def scan_paths(self) -> list[Path]:
         """Radar scan files in time order."""
 
-    @abc.abstractmethod
     def read_scan(self, path: Path) -> RadarScan:
-        """Decode one scan; raises :class:`DatasetError` naming the file."""
+        """Read and decode one scan; raises :class:`DatasetError` naming the file."""
+        return self.decode_scan(self.read_scan_file(path), path)
+
+    def read_scan_file(self, path: Path) -> bytes:
+        """One scan file's bytes as stored, checked to be whole but not
+        decoded (every format here stores a scan as one PNG file). Why apart
+        from decoding: the replay forwards scans as stored, and the decoding
+        (the costly part) runs in the consumers' worker processes."""
+        from .png import read_png_file  # png.py imports DatasetError from here
+
+        return read_png_file(path)
+
+    @classmethod
+    @abc.abstractmethod
+    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+        """Decode the bytes of the scan file ``path`` (they need not be read
+        from it: the file's name carries format details such as the stamp);
+        raises :class:`DatasetError` naming the file."""
 
     def scan_time(self, path: Path) -> float:
         """The scan's timestamp (middle azimuth) as cheaply as the format allows.

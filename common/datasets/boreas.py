@@ -51,7 +51,7 @@ from .constants import (
 )
 from .csvrows import read_rows_or_report, write_rows
 from .navtech_png import encode_rows
-from .oxford import navtech_rows_of, read_navtech_scan, sorted_scans, stamp_of
+from .oxford import decode_navtech_scan, navtech_rows_of, sorted_scans, stamp_of
 from .png import write_gray_png
 
 POSE_COLUMNS = (
@@ -122,8 +122,9 @@ class BoreasReader(SequenceReader):
     def scan_paths(self) -> list[Path]:
         return sorted_scans(self.root / "radar")
 
-    def read_scan(self, path: Path) -> RadarScan:
-        return read_navtech_scan(path, geometry_at(stamp_of(path)), "Boreas")
+    @classmethod
+    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+        return decode_navtech_scan(data, path, geometry_at(stamp_of(path)), "Boreas")
 
     def scan_time(self, path: Path) -> float:
         """The file name: Boreas names a scan by the stamp of its middle

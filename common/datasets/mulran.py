@@ -37,7 +37,7 @@ from .constants import GRAVITY, MULRAN, MULRAN_AZIMUTH_PERIOD_NS, MULRAN_BASE_IM
 from .csvrows import count_columns, read_rows_or_report, write_rows
 from .boreas import rigid_inverse
 from .oxford import check_geometry, sorted_scans, stamp_of
-from .png import read_gray_png, write_gray_png
+from .png import decode_gray_png, write_gray_png
 
 IMU_COLUMNS = ("t_ns", "qx", "qy", "qz", "qw", "ex", "ey", "ez", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
 LEGACY_IMU_COLUMNS = 8
@@ -122,14 +122,15 @@ class MulranReader(SequenceReader):
             return sorted_scans(folder)
         return [folder / f"{stamp}.png" for stamp in rows.ints[:, 0]]
 
-    def read_scan(self, path: Path) -> RadarScan:
+    @classmethod
+    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
         end_ns = stamp_of(path)
-        image = read_gray_png(path)
-        expected = (self.geometry.n_bins, self.geometry.n_azimuths)
+        image = decode_gray_png(data, path)
+        expected = (cls.geometry.n_bins, cls.geometry.n_azimuths)
         if image.shape != expected:
             raise DatasetError(
                 f"{path}: image is {image.shape[0]} x {image.shape[1]}, a MulRan scan is {expected[0]} x {expected[1]} "
-                f"({self.geometry.n_bins} range bins x {self.geometry.n_azimuths} azimuths)"
+                f"({cls.geometry.n_bins} range bins x {cls.geometry.n_azimuths} azimuths)"
             )
         timestamp, times = sweep_times(end_ns)
         return RadarScan(
@@ -137,8 +138,8 @@ class MulranReader(SequenceReader):
             azimuth_times=times,
             azimuths=azimuth_grid(),
             power=np.ascontiguousarray(image.T),
-            range_resolution=self.geometry.range_resolution,
-            range_offset=self.geometry.range_offset,
+            range_resolution=cls.geometry.range_resolution,
+            range_offset=cls.geometry.range_offset,
             source=str(path),
         )
 

@@ -29,7 +29,7 @@ from .base import DatasetError, ImuSeries, PoseSeries, RadarScan, SequenceReader
 from .constants import NAVTECH_ENCODER_SIZE, NAVTECH_META_COLUMNS, OXFORD, RadarGeometry
 from .csvrows import read_rows_or_report, write_rows
 from .navtech_png import NavtechRows, decode_rows, encode_rows
-from .png import read_gray_png, write_gray_png
+from .png import decode_gray_png, write_gray_png
 
 ODOMETRY_COLUMNS = (
     "source_timestamp",
@@ -60,13 +60,13 @@ def sorted_scans(folder: Path) -> list[Path]:
     return sorted(paths, key=lambda p: int(p.stem))
 
 
-def read_navtech_scan(path: Path, geometry: RadarGeometry, dataset: str) -> RadarScan:
-    """Decode a Navtech PNG (Oxford/Boreas rows) into a :class:`RadarScan`.
+def decode_navtech_scan(data: bytes, path: Path, geometry: RadarGeometry, dataset: str) -> RadarScan:
+    """Decode a Navtech PNG's bytes (Oxford/Boreas rows, from ``path``) into a :class:`RadarScan`.
 
     The scan time is the stamp of row ``n_azimuths // 2 - 1`` (library
     convention); per-azimuth times are the rows' microsecond stamps.
     """
-    image = read_gray_png(path)
+    image = decode_gray_png(data, path)
     expected = (geometry.n_azimuths, NAVTECH_META_COLUMNS + geometry.n_bins)
     if image.shape != expected:
         raise DatasetError(
@@ -88,7 +88,7 @@ def read_navtech_scan(path: Path, geometry: RadarGeometry, dataset: str) -> Rada
 
 
 def navtech_rows_of(scan: RadarScan, geometry: RadarGeometry, dataset: str) -> NavtechRows:
-    """Inverse of :func:`read_navtech_scan`: the rows to encode.
+    """Inverse of :func:`decode_navtech_scan`: the rows to encode.
 
     Times are rounded to the microsecond and azimuths to the 5600-count
     encoder, as the sensor stores them; a scan already on those grids (every
@@ -141,9 +141,10 @@ class OxfordReader(SequenceReader):
             return sorted_scans(self.root / "radar")
         return [self.root / "radar" / f"{stamp}.png" for stamp in rows.ints[:, 0]]
 
-    def read_scan(self, path: Path) -> RadarScan:
+    @classmethod
+    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
         stamp_of(path)
-        return read_navtech_scan(path, self.geometry, "Oxford")
+        return decode_navtech_scan(data, path, cls.geometry, "Oxford")
 
     def imu(self) -> ImuSeries | None:
         """Oxford Radar RobotCar ships no raw IMU."""

@@ -22,8 +22,10 @@ _PNG_END = b"IEND\xaeB`\x82"
 _COMPRESSION = 3
 
 
-def read_gray_png(path: Path) -> NDArray[np.uint8]:
-    """Decode a single-channel 8-bit PNG."""
+def read_png_file(path: Path) -> bytes:
+    """A PNG file's bytes, checked to be a whole PNG (signature and end
+    chunk) without decoding it: cheap enough for a replay that forwards the
+    file as stored and leaves the decoding to the consumer."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -34,12 +36,23 @@ def read_gray_png(path: Path) -> NDArray[np.uint8]:
         raise DatasetError(f"{path}: not a PNG file")
     if _PNG_END not in data[-64:]:
         raise DatasetError(f"{path}: truncated PNG (no end chunk; {len(data)} bytes)")
+    return data
+
+
+def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
+    """Decode the bytes of a single-channel 8-bit PNG (``path``: the file
+    they came from, for the error)."""
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise DatasetError(f"{path}: corrupt PNG (cannot be decoded)")
     if image.ndim != 2 or image.dtype != np.uint8:
         raise DatasetError(f"{path}: expected an 8-bit grayscale PNG, got shape {image.shape} {image.dtype}")
     return image
+
+
+def read_gray_png(path: Path) -> NDArray[np.uint8]:
+    """Read and decode a single-channel 8-bit PNG."""
+    return decode_gray_png(read_png_file(path), path)
 
 
 def encode_gray_png(image: NDArray[np.uint8]) -> bytes:

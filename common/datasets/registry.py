@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .base import DatasetError, SequenceReader, SequenceWriter
+from .base import DatasetError, RadarScan, SequenceReader, SequenceWriter
 from .boreas import BoreasReader, BoreasWriter
 from .mulran import MulranReader, MulranWriter
 from .oxford import OxfordReader, OxfordWriter
@@ -68,3 +68,11 @@ def writer_for(format_name: str, root: str | Path) -> SequenceWriter:
     if format_name not in WRITERS:
         raise DatasetError(f"unknown format {format_name!r}; writable: {', '.join(WRITERS)}")
     return WRITERS[format_name](root)
+
+
+def decode_scan(format_name: str, data: bytes, path: str | Path) -> RadarScan:
+    """Decode a scan file's bytes as ``format_name`` stores them, without
+    its sequence folder (a worker process that got the bytes over the bus)."""
+    if format_name not in READERS:
+        raise DatasetError(f"{path}: unknown scan format {format_name!r}; known: {', '.join(READERS)}")
+    return READERS[format_name].decode_scan(data, Path(path))

@@ -2,8 +2,8 @@
 
 The streaming counterpart of :mod:`fdrio.pipeline.registration`, for the
 radar odometry service: scans arrive one by one as messages, and each worker
-process owns runs of ``run_length`` consecutive scans. A worker decodes and
-prepares each of its scans once and registers it against the previous one it
+process owns runs of ``run_length`` consecutive scans. A worker decodes (a
+replayed scan travels as its file stores it) and prepares each of its scans once and registers it against the previous one it
 holds; when a run starts on another worker, the scan before it is sent there
 too, as the partner of the run's first pair (one scan prepared twice per
 run). Only the small measurements come back. Why not prepare in the workers
@@ -31,12 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import RadarConfig
-from ..datasets.base import RadarScan
+from ..datasets.base import DatasetError
 from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
 from .registration import MAX_LOOKBACK
+from .scan_messages import radar_scan_of
 
 #: scans per run in a stream: short, because a run's results wait for the
 #: runs before it (the replay's credit window must hold workers x run_length)
@@ -109,10 +110,10 @@ class _WorkerState:
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, message.error)
         odometry = self.odometry(task.resolution)
         gyro = GyroIntegral.of(task.imu_t, task.imu_wz) if task.imu_t.size else None
-        scan = RadarScan(
-            message.t, message.azimuth_times, message.azimuths, message.power,
-            message.range_resolution, message.range_offset, message.source,
-        )
+        try:
+            scan = radar_scan_of(message)
+        except DatasetError as err:  # stored bytes that do not decode
+            return None if task.partner_only else StreamResult(task.dispatch, header, None, None, str(err))
         try:
             prepared = odometry.front_end.prepare(scan, rotation=not (self.config.gyro_prior and gyro is not None))
         except ValueError as err:  # a well-formed message the front end cannot use
