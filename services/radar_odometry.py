@@ -109,6 +109,8 @@ class _Loop:
         self.live = config.stream.mode == "live"
         self.init: Init | None = None
         self.gyro = GyroIntegral() if config.radar.gyro_prior else None
+        #: gyro samples received and not yet in ``gyro`` (see :meth:`_gyro_up_to_date`)
+        self.gyro_pending: tuple[list[float], list[float]] = ([], [])
         self.imu_seen = -1
         self.waiting: deque[_Waiting] = deque()
         self.arrivals: dict[int, float] = {}
@@ -181,7 +183,8 @@ class _Loop:
             self.waiting.append(_Waiting(message.seq, message.t, message.imu_before, payload, not message.error, time.monotonic()))
         elif isinstance(message, Imu):
             if self.gyro is not None:
-                self.gyro.extend([message.t], [message.wz])
+                self.gyro_pending[0].append(message.t)
+                self.gyro_pending[1].append(message.wz)
             self.imu_seen = max(self.imu_seen, message.seq)
         elif isinstance(message, Init) and self.init is None:
             self.init = message
@@ -201,8 +204,18 @@ class _Loop:
             return time.monotonic() - scan.arrived > GYRO_WAIT_S
         return self.imu_seen >= scan.imu_before or scan.imu_before >= self.init.n_imu
 
+    def _gyro_up_to_date(self) -> None:
+        """Put the samples received since into the gyro integral, in one go.
+        Why batched: they come 50 per scan, and extending the integral costs
+        the same for one sample as for fifty (measured 1 ms per scan one by one)."""
+        t, wz = self.gyro_pending
+        if self.gyro is not None and t:
+            self.gyro.extend(t, wz)
+            self.gyro_pending = ([], [])
+
     def _dispatch_covered(self) -> None:
         """Send the held scans whose gyro samples are in, in order (none before init)."""
+        self._gyro_up_to_date()
         while self.waiting and self.init is not None and self._covered(self.waiting[0]):
             scan = self.waiting.popleft()
             span = (self.partner_t if self.partner_t is not None else scan.t, scan.t)

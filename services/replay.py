@@ -1,9 +1,9 @@
 """The replay service: a recorded sequence onto the bus, in the offline order.
 
 It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
-uses), reads each scan file (a few ahead, in threads; checked to be a whole
-file, not decoded: the scan travels as stored and the odometry's workers
-decode it), and publishes the initial pose, the scans and the IMU samples, then an end-of-stream marker with the counts. Pacing: real time
+uses), reads each scan file a few ahead, in threads (:class:`ScanSource`:
+forwarded as stored in lossless mode, decoded in live mode), and publishes
+the initial pose, the scans and the IMU samples, then an end-of-stream marker with the counts. Pacing: real time
 (``stream.rate = 1``), k x real time, or as fast as the consumers take it
 (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
@@ -23,6 +23,7 @@ service to recall.
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from collections import deque
@@ -33,11 +34,11 @@ from pathlib import Path
 
 from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.datasets.base import DatasetError, SequenceReader
+from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.registry import open_sequence
-from fdrio.messages import Eos, Imu, Init, MessageError, Status, decode, encode
+from fdrio.messages import Eos, Imu, Init, MessageError, Scan, Status, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
-from fdrio.pipeline.scan_messages import stored_scan_message
+from fdrio.pipeline.scan_messages import decoded_scan_message, stored_scan_message
 from fdrio.pipeline.stream_registration import credit_window
 
 #: the services a replay waits for in lossless mode
@@ -139,24 +140,42 @@ def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> 
     return init, seqs[0], seqs[1], seqs[2]
 
 
-def _read(reader: SequenceReader, path: Path) -> bytes | str:
-    """One scan file's bytes, or the reason it could not be read."""
-    try:
-        return reader.read_scan_file(path)
-    except DatasetError as err:
-        return str(err)
+class ScanSource:
+    """The scan messages of a replay, read (and decoded) ``depth`` ahead in threads.
 
+    Lossless mode forwards each file as stored (checked whole, not decoded):
+    the odometry's two worker processes decode it, and the logger records the
+    PNG instead of compressing 1.3 MB of raw power again. Live mode decodes
+    here, ahead of each scan's time, and sends the sweep as a radar driver on
+    a vehicle would: there is no PNG on a vehicle, so decoding one must not
+    count in the scan-to-pose latency (measured with stored files at 1x:
+    p99 88 to 125 ms against 72 to 92 decoded).
+    """
 
-def _read_ahead(reader: SequenceReader, scans: list[ScanEvent], depth: int) -> Iterator[bytes | str]:
-    """The scan files in order, read ``depth`` ahead in threads, so the disk
-    overlaps the publishing."""
-    with ThreadPoolExecutor(max(1, depth)) as pool:
-        pending = deque(pool.submit(_read, reader, e.path) for e in scans[:depth])
-        for event in scans[depth:]:
-            yield pending.popleft().result()
-            pending.append(pool.submit(_read, reader, event.path))
-        while pending:
-            yield pending.popleft().result()
+    def __init__(self, reader: SequenceReader, stored: bool, depth: int = 2) -> None:
+        self.reader, self.stored, self.depth = reader, stored, depth
+
+    def _read(self, path: Path) -> bytes | RadarScan | str:
+        """One scan file's bytes (stored) or its decoded sweep, or the reason it could not be read."""
+        try:
+            return self.reader.read_scan_file(path) if self.stored else self.reader.read_scan(path)
+        except DatasetError as err:
+            return str(err)
+
+    def messages(self, scans: list[ScanEvent]) -> Iterator[Callable[[int], Scan]]:
+        """For each scan in order, the function of its ``imu_before`` that makes its message."""
+        with ThreadPoolExecutor(max(1, self.depth)) as pool:
+            pending = deque(pool.submit(self._read, e.path) for e in scans[: self.depth])
+            for i, event in enumerate(scans):
+                data = pending.popleft().result()
+                if i + self.depth < len(scans):
+                    pending.append(pool.submit(self._read, scans[i + self.depth].path))
+                yield functools.partial(self._message, event, data)
+
+    def _message(self, event: ScanEvent, data: bytes | RadarScan | str, imu_before: int) -> Scan:
+        if isinstance(data, RadarScan):
+            return decoded_scan_message(event, data, imu_before)
+        return stored_scan_message(event, data, imu_before, self.reader.format_name)
 
 
 def run(
@@ -206,7 +225,8 @@ def run(
         if resumed is None:
             init_pub.put(init)
         started, paced_from, n_imu = time.monotonic(), None, 0
-        stored = _read_ahead(reader, [e for e in scans if e.seq > last_scan], depth=2)
+        source = ScanSource(reader, stored=stream.mode == "lossless")
+        scan_messages = source.messages([e for e in scans if e.seq > last_scan])
         for event in events:
             if stop.is_set():
                 break
@@ -226,12 +246,12 @@ def run(
                 continue
             while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):
                 consumers.hold(stop, scan_pub.sent - 1)
-            message = stored_scan_message(event, next(stored), n_imu, reader.format_name)
+            message = next(scan_messages)(n_imu)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
-        stored.close()
+        scan_messages.close()
         interrupted = stop.is_set()
         elapsed_ms = int(1000 * (time.monotonic() - started))
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))

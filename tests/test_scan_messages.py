@@ -18,6 +18,7 @@ from fdrio.pipeline.events import ScanEvent
 from fdrio.pipeline.scan_messages import radar_scan_of, stored_scan_message
 from fdrio.pipeline.stream_registration import StreamTask, _WorkerState
 from fdrio.presets import DEFAULT_PRESET, apply_preset
+from fdrio.services.replay import ScanSource
 
 
 def _assert_same_scan(a: RadarScan, b: RadarScan) -> None:
@@ -82,3 +83,17 @@ def test_a_worker_answers_a_corrupt_stored_scan_with_its_error_and_registers_the
     assert bad is not None and bad.measurement is None and paths[1].name in bad.error
     assert good is not None and good.measurement is not None  # paired with scan 0, the newest readable
     assert good.measurement.t_prev == reader.read_scan(paths[0]).timestamp
+
+
+def test_the_replay_forwards_files_in_lossless_mode_and_decoded_sweeps_in_live_mode(tmp_path: Path, oxford_tiny: Path) -> None:
+    reader = open_sequence(oxford_tiny)
+    paths = reader.scan_paths()
+    events = [ScanEvent(i, reader.scan_time(p), p) for i, p in enumerate(paths[:3])]
+    events[1] = ScanEvent(1, events[1].time, tmp_path / "gone.png")
+    stored = [make(5) for make in ScanSource(reader, stored=True).messages(events)]
+    decoded = [make(5) for make in ScanSource(reader, stored=False).messages(events)]
+    assert [bool(s.encoded) for s in stored] == [True, False, True] and "gone.png: file not found" in stored[1].error
+    assert [s.power.size > 0 for s in decoded] == [True, False, True] and "gone.png: file not found" in decoded[1].error
+    for a, b in zip(stored[::2], decoded[::2]):
+        assert a.imu_before == b.imu_before == 5 and a.t == b.t
+        _assert_same_scan(radar_scan_of(a), radar_scan_of(b))

@@ -27,6 +27,14 @@ def stored_scan_message(event: ScanEvent, data: bytes | str, imu_before: int, en
     return Scan(*common, source=str(event.path), encoded=data, encoding=encoding)
 
 
+def decoded_scan_message(event: ScanEvent, scan: RadarScan, imu_before: int) -> Scan:
+    """The message of a decoded sweep."""
+    return Scan(
+        event.seq, scan.timestamp, event.time, imu_before, scan.power, scan.azimuths, scan.azimuth_times,
+        scan.range_resolution, scan.range_offset, scan.source or str(event.path),
+    )
+
+
 def radar_scan_of(message: Scan) -> RadarScan:
     """The sweep a message carries, decoded where it travelled encoded;
     :class:`DatasetError` naming the file when its bytes do not decode."""
