@@ -20,9 +20,10 @@ is closed when it reaches ``chunk_size`` bytes or spans ``max_chunk_s`` of log
 time, which bounds the loss for slow streams too. The reader here recovers
 every whole chunk of an unfinished file (CRCs validated). ``close()`` writes
 the summary and footer, is idempotent, and is safe from a signal handler.
-Chunks are zstd-compressed by default (about 30 % of the raw size on real
-Navtech scans); ``zstandard`` and ``lz4`` are dependencies of ``mcap`` itself,
-so no package is added for it.
+Chunks are zstd-compressed by default (decoded Navtech power to about a
+third; a replayed scan arrives as its PNG, which zstd leaves as it is and
+passes through in well under a millisecond); ``zstandard`` and ``lz4`` are
+dependencies of ``mcap`` itself, so no package is added for it.
 
 Poses are in the library's convention (x forward, y left, z up; yaw
 counter-clockwise about z), which is also Foxglove's (FLU, right-handed), so
