@@ -28,8 +28,12 @@ class StampOnlyReader(SequenceReader):
     def scan_time(self, path: Path) -> float:
         return self._scans[path]
 
-    def read_scan(self, path: Path) -> RadarScan:
+    @classmethod
+    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
         raise AssertionError("the merge must not decode scans")
+
+    def read_scan_file(self, path: Path) -> bytes:
+        raise AssertionError("the merge must not read scan files")
 
     def imu(self) -> ImuSeries:
         return self._imu
