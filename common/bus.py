@@ -144,6 +144,27 @@ def expand_environment(text: str, environ: Mapping[str, str]) -> str:
     return _ENV_REFERENCE.sub(value, text)
 
 
+#: seconds a lossless service waits at its end for the logger to finish (:meth:`Bus.hand_over`)
+HAND_OVER_S = 60.0
+#: how long a blocking (lossless) put may wait for room before zenoh takes the
+#: transport down; zenoh's default is 5 s, under its 10 s lease
+BLOCK_WAIT_KEY = "transport/link/tx/queue/congestion_control/block/wait_before_close"
+#: 30 s, beyond the lease: a consumer that stalls (a slow disk, a starved
+#: CPU) holds the lossless stream back instead of having its session closed
+#: under it, which lost messages and the consumer (measured: a logger
+#: stopped for 8 s never came back and the run failed); one that stops
+#: answering for good still goes when its lease runs out
+BLOCK_WAIT_US = 30_000_000
+
+
+def _hold_blocked_puts(config: zenoh.Config) -> zenoh.Config:
+    """``config`` with :data:`BLOCK_WAIT_US` (every session and router of
+    the pipeline; a configuration file that sets ``wait_before_close``
+    itself keeps its own value)."""
+    config.insert_json5(BLOCK_WAIT_KEY, str(BLOCK_WAIT_US))
+    return config
+
+
 def zenoh_config(settings: BusSettings) -> zenoh.Config:
     """The zenoh configuration for these settings (a file's ``${NAME}``
     references expanded from the environment: :func:`expand_environment`)."""
@@ -156,10 +177,11 @@ def zenoh_config(settings: BusSettings) -> zenoh.Config:
         except KeyError as err:
             raise BusError(f"{path}: environment variable {err.args[0]} is not set (the file uses it)") from None
         try:
-            return zenoh.Config.from_json5(text)
+            config = zenoh.Config.from_json5(text)
         except Exception as err:  # zenoh raises ZError for syntax and schema problems
             raise BusError(f"{path}: not a valid zenoh configuration: {err}") from None
-    config = zenoh.Config()
+        return config if "wait_before_close" in text else _hold_blocked_puts(config)
+    config = _hold_blocked_puts(zenoh.Config())
     config.insert_json5("mode", json.dumps("peer"))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
@@ -330,6 +352,14 @@ class AliveSet:
         now = time.monotonic()
         with self._cond:
             return {n: now - self._gone_since[n] for n in names if n in self._gone_since}
+
+    def wait_gone(self, name: str, timeout: float, stop: threading.Event | None = None) -> bool:
+        """Wait until that service's token is gone; False if it is still there after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while name in self._names and time.monotonic() < deadline and not (stop and stop.is_set()):
+                self._cond.wait(min(0.1, max(0.0, deadline - time.monotonic())))
+            return name not in self._names
 
     def wait_for(self, names: Iterable[str], timeout: float, stop: threading.Event | None = None) -> set[str]:
         """Wait until every name is alive; returns the ones still missing."""
@@ -640,6 +670,21 @@ class Bus:
         while not self._status_stop.wait(period):
             self.publish_status()
 
+    def hand_over(self, stop: threading.Event, timeout: float = HAND_OVER_S, holder: str = "logger") -> bool:
+        """Lossless mode, after this service's end of stream: publish the
+        final status, then keep the session open until ``holder`` (the
+        logger) has finished its file and gone, at most ``timeout``; False
+        when it was still there. Why: closing a session drops what zenoh
+        still queues for a consumer, so a logger that stalled (a slow disk,
+        a starved CPU) while the run ended lost the run's tail (measured: a
+        logger stopped for 8 s at the end never got the fusion's end of
+        stream). Nothing to wait for in live mode, after a signal, or when
+        no logger ever came."""
+        if self.mode != "lossless" or stop.is_set() or not self.alive().seen(holder):
+            return True
+        self.publish_status()  # the logger records for a moment after the final end of stream: this is in it
+        return self.alive().wait_gone(holder, timeout, stop)
+
     def close(self, linger: float = 0.2) -> None:
         """Final status, then undeclare everything and close the session.
 
@@ -663,7 +708,7 @@ def run_router(settings: BusSettings, stop: threading.Event) -> None:
     if settings.zenoh_config is not None:
         config = zenoh_config(settings)
     else:
-        config = zenoh.Config()
+        config = _hold_blocked_puts(zenoh.Config())
         config.insert_json5("mode", json.dumps("router"))
         config.insert_json5("scouting/multicast/enabled", "false")
         config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))

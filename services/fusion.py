@@ -230,6 +230,7 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
         fuser.count_tail()
         eos_pub.put(Eos(0, time.time(), "fusion", fuser.counts()))
         bus.stats.state = "stopped" if interrupted else "done" if given_up is None else f"ended: {given_up}"
+        bus.hand_over(stop)
     finally:
         bus.close()
     return 130 if interrupted else 0

@@ -94,6 +94,7 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
             interrupted = stop.is_set()
             eos_pub.put(Eos(0, time.time(), "radar_odometry", {"odom": out.sent, "dropped": loop.dropped, "rejected": loop.rejected}))
             bus.stats.state = "stopped" if interrupted else "done"
+            bus.hand_over(stop)
         finally:
             bus.close()
     finally:

@@ -256,6 +256,7 @@ def run(
         elapsed_ms = int(1000 * (time.monotonic() - started))
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))
         bus.stats.state = "stopped" if interrupted else "done"
+        bus.hand_over(stop)
     finally:
         bus.close()
     return 130 if interrupted else 0

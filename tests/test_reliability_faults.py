@@ -133,6 +133,34 @@ def test_a_dead_upstream_is_reported_and_the_lossless_run_then_ends_cleanly(hub,
     assert RunLogReader(tmp_path / "out" / "run.mcap").complete
 
 
+def test_a_logger_stalled_longer_than_zenohs_default_block_wait_holds_the_lossless_run_back_and_loses_nothing(
+    hub, tmp_path: Path
+) -> None:
+    """Frozen for 8 s, beyond zenoh's default 5 s ``wait_before_close``
+    (under its 10 s lease): with that default the replay's blocked put
+    took the logger's session down, the logger never came back and the run
+    failed (measured on a 30 s drive); with fdrio's 30 s the replay waits."""
+    port, bus = hub
+    board = StatusBoard(bus)
+    drive = write_drive(tmp_path / "boreas-2021-08-05-13-34", seed=2, speed=5.0, yaw_rate=0.1, n_scans=40)
+    names = ["logger", "fusion", "radar_odometry", "replay"]
+    services = start_services(names, write_config(tmp_path / "c.toml", "t"), loopback(port, hub=False), tmp_path / "out", sequence=drive)
+    try:
+        wait_until(lambda: "replay" in board.latest, 120, "the replay to start")
+        logger = services.children["logger"].process.pid
+        os.kill(logger, signal.SIGSTOP)
+        time.sleep(8.0)
+        os.kill(logger, signal.SIGCONT)
+        for name in names:
+            assert services.children[name].process.wait(120) == 0, name
+    finally:
+        services.stop(0.0)
+    sent = board.eos["replay"].counts
+    logged = {key: len(raw_messages(tmp_path / "out" / "run.mcap", key)) for key in (bus.keys.scan, bus.keys.imu)}
+    assert sent["scan"] == 40 and logged == {bus.keys.scan: sent["scan"], bus.keys.imu: sent["imu"]}
+    assert len([p for p in raw_messages(tmp_path / "out" / "run.mcap", bus.keys.pose) if p.source == "radar"]) == 40
+
+
 def test_a_broken_router_link_heals_by_itself_and_the_gap_is_counted(tmp_path: Path) -> None:
     port = free_port()
     router_config = patched_zenoh_config("router.json5", port, tmp_path)
