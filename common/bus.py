@@ -353,21 +353,24 @@ class AliveSet:
         with self._cond:
             return {n: now - self._gone_since[n] for n in names if n in self._gone_since}
 
-    def wait_gone(self, name: str, timeout: float, stop: threading.Event | None = None) -> bool:
-        """Wait until that service's token is gone; False if it is still there after ``timeout``."""
+    def _wait(self, done: Callable[[], bool], timeout: float, stop: threading.Event | None) -> None:
+        """Block until ``done()`` (checked under the lock), ``timeout`` or ``stop``."""
         deadline = time.monotonic() + timeout
         with self._cond:
-            while name in self._names and time.monotonic() < deadline and not (stop and stop.is_set()):
+            while not done() and time.monotonic() < deadline and not (stop and stop.is_set()):
                 self._cond.wait(min(0.1, max(0.0, deadline - time.monotonic())))
+
+    def wait_gone(self, name: str, timeout: float, stop: threading.Event | None = None) -> bool:
+        """Wait until that service's token is gone; False if it is still there after ``timeout``."""
+        self._wait(lambda: name not in self._names, timeout, stop)
+        with self._cond:
             return name not in self._names
 
     def wait_for(self, names: Iterable[str], timeout: float, stop: threading.Event | None = None) -> set[str]:
         """Wait until every name is alive; returns the ones still missing."""
         wanted = set(names)
-        deadline = time.monotonic() + timeout
+        self._wait(lambda: wanted <= self._names, timeout, stop)
         with self._cond:
-            while not wanted <= self._names and time.monotonic() < deadline and not (stop and stop.is_set()):
-                self._cond.wait(min(0.1, max(0.0, deadline - time.monotonic())))
             return wanted - self._names
 
 

@@ -3,9 +3,9 @@
 It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
 uses), reads each scan file a few ahead, in threads (:class:`ScanSource`:
 forwarded as stored in lossless mode, decoded in live mode), and publishes
-the initial pose, the scans and the IMU samples, then an end-of-stream marker with the counts. Pacing: real time
-(``stream.rate = 1``), k x real time, or as fast as the consumers take it
-(``0``). In lossless mode it first waits for its consumers' liveliness tokens,
+the initial pose, the scans and the IMU samples, then an end-of-stream
+marker with the counts. Pacing: real time (``stream.rate = 1``), k x real
+time, or as fast as the consumers take it (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
 odometry's messages are the acknowledgements), so memory stays bounded however
 fast the disk is.
@@ -23,14 +23,12 @@ service to recall.
 
 from __future__ import annotations
 
-import functools
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-
 
 from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
@@ -162,17 +160,18 @@ class ScanSource:
         except DatasetError as err:
             return str(err)
 
-    def messages(self, scans: list[ScanEvent]) -> Iterator[Callable[[int], Scan]]:
-        """For each scan in order, the function of its ``imu_before`` that makes its message."""
+    def reads(self, scans: list[ScanEvent]) -> Iterator[bytes | RadarScan | str]:
+        """What :meth:`message` takes for each scan, in order, read ``depth`` ahead."""
         with ThreadPoolExecutor(max(1, self.depth)) as pool:
             pending = deque(pool.submit(self._read, e.path) for e in scans[: self.depth])
-            for i, event in enumerate(scans):
+            for i in range(len(scans)):
                 data = pending.popleft().result()
                 if i + self.depth < len(scans):
                     pending.append(pool.submit(self._read, scans[i + self.depth].path))
-                yield functools.partial(self._message, event, data)
+                yield data
 
-    def _message(self, event: ScanEvent, data: bytes | RadarScan | str, imu_before: int) -> Scan:
+    def message(self, event: ScanEvent, data: bytes | RadarScan | str, imu_before: int) -> Scan:
+        """The scan's message from what :meth:`reads` gave for it."""
         if isinstance(data, RadarScan):
             return decoded_scan_message(event, data, imu_before)
         return stored_scan_message(event, data, imu_before, self.reader.format_name)
@@ -226,7 +225,7 @@ def run(
             init_pub.put(init)
         started, paced_from, n_imu = time.monotonic(), None, 0
         source = ScanSource(reader, stored=stream.mode == "lossless")
-        scan_messages = source.messages([e for e in scans if e.seq > last_scan])
+        reads = source.reads([e for e in scans if e.seq > last_scan])
         for event in events:
             if stop.is_set():
                 break
@@ -246,12 +245,12 @@ def run(
                 continue
             while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):
                 consumers.hold(stop, scan_pub.sent - 1)
-            message = next(scan_messages)(n_imu)
+            message = source.message(event, next(reads), n_imu)
             bus.stats.add("unreadable", int(bool(message.error)))
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
-        scan_messages.close()
+        reads.close()
         interrupted = stop.is_set()
         elapsed_ms = int(1000 * (time.monotonic() - started))
         eos_pub.put(Eos(0, time.time(), "replay", {"scan": scan_pub.sent, "imu": imu_pub.sent, "elapsed_ms": elapsed_ms}))

@@ -90,8 +90,8 @@ def test_the_replay_forwards_files_in_lossless_mode_and_decoded_sweeps_in_live_m
     paths = reader.scan_paths()
     events = [ScanEvent(i, reader.scan_time(p), p) for i, p in enumerate(paths[:3])]
     events[1] = ScanEvent(1, events[1].time, tmp_path / "gone.png")
-    stored = [make(5) for make in ScanSource(reader, stored=True).messages(events)]
-    decoded = [make(5) for make in ScanSource(reader, stored=False).messages(events)]
+    sources = (ScanSource(reader, stored=True), ScanSource(reader, stored=False))
+    stored, decoded = ([source.message(e, data, 5) for e, data in zip(events, source.reads(events))] for source in sources)
     assert [bool(s.encoded) for s in stored] == [True, False, True] and "gone.png: file not found" in stored[1].error
     assert [s.power.size > 0 for s in decoded] == [True, False, True] and "gone.png: file not found" in decoded[1].error
     for a, b in zip(stored[::2], decoded[::2]):

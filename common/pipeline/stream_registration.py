@@ -3,10 +3,10 @@
 The streaming counterpart of :mod:`fdrio.pipeline.registration`, for the
 radar odometry service: scans arrive one by one as messages, and each worker
 process owns runs of ``run_length`` consecutive scans. A worker decodes (a
-replayed scan travels as its file stores it) and prepares each of its scans once and registers it against the previous one it
-holds; when a run starts on another worker, the scan before it is sent there
-too, as the partner of the run's first pair (one scan prepared twice per
-run). Only the small measurements come back. Why not prepare in the workers
+replayed scan travels as its file stores it) and prepares each of its scans
+once and registers it against the previous one it holds; when a run starts
+on another worker, the scan before it is sent there too, as the partner of
+the run's first pair (one scan prepared twice per run). Only the small measurements come back. Why not prepare in the workers
 and register in the service: that hands every prepared image and spectrum
 (3 MB) back through a pipe and leaves the registration on one core.
 
