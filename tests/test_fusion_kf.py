@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fdrio.config import KalmanConfig
-from fdrio.fusion.kf import FusionFilter, quality_noise_scale
+from fdrio.fusion.kf import FusionFilter, quality_noise_scale, small_inverse
 
 
 def run_constant_motion(kf: FusionFilter, seconds: float, radar: tuple[float, float, float],
@@ -48,6 +48,16 @@ def test_transition_and_process_noise_match_hand_numbers():
     assert q[0, 3] == q[3, 0] == pytest.approx(2.0 * 0.1**2 / 2)
     assert q[4, 4] == pytest.approx(3.0 * 0.1)
     assert q[0, 1] == q[2, 3] == 0.0
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_small_inverse_is_numpys(n):
+    rng = np.random.default_rng(n)
+    a = rng.normal(size=(n, n))
+    m = a @ a.T + n * np.eye(n)  # an innovation covariance: symmetric positive definite
+    np.testing.assert_allclose(small_inverse(m), np.linalg.inv(m), rtol=1e-12, atol=1e-14)
+    skew = rng.normal(size=(n, n)) + 3 * np.eye(n)  # and not only symmetric ones
+    np.testing.assert_allclose(small_inverse(skew) @ skew, np.eye(n), rtol=0, atol=1e-12)
 
 
 def test_predict_then_radar_update_matches_textbook_equations():

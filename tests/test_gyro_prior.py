@@ -94,6 +94,44 @@ def test_gyro_prior_pair_takes_the_turn_and_measures_the_translation(oxford_scan
     assert registration.dy == pytest.approx(dy, abs=0.015 * RES)
 
 
+@pytest.mark.parametrize("heading", [0.3, -1.1])
+@pytest.mark.parametrize("motion", [(2.3, 0.15, 0.4), (-1.2, 0.6, -2.0)])
+def test_a_pair_rendered_at_its_headings_measures_the_translation_in_the_earlier_frame(oxford_scan, motion, heading) -> None:
+    """Images turned by their headings (the earlier's, and the earlier's plus
+    the gyro's turn: the views of sensors turned the other way) need no turn
+    in the registration, and the shift comes back in the earlier scan's
+    frame, as accurate as the unturned pair's above."""
+    config = dataclasses.replace(refined_radar_config(), gyro_prior=True)
+    front_end = RadarFrontEnd(config, RES)
+    dx, dy, dyaw_deg = motion
+    turn = np.radians(dyaw_deg)
+    a = front_end.prepare_image(render_moved(oxford_scan, 0.0, 0.0, -heading), 0.0, 0.0, rotation=False, heading=heading)
+    b = front_end.prepare_image(render_moved(oxford_scan, dx, dy, -heading), 0.25, 0.25, rotation=False, heading=heading + turn)
+    registration = front_end.register(a, b, turn=turn)
+    assert registration.dyaw == turn and registration.rotation_source == "gyro"
+    assert registration.dx == pytest.approx(dx, abs=0.015 * RES)
+    assert registration.dy == pytest.approx(dy, abs=0.015 * RES)
+
+
+def test_a_later_scan_rendered_at_another_heading_is_turned_by_what_is_left(oxford_scan) -> None:
+    """A sweep that could not be rendered turned (uneven azimuths) is
+    prepared unturned; the registration turns it by the gyro's turn less
+    the headings' difference, and the result is the unturned pair's."""
+    config = dataclasses.replace(refined_radar_config(), gyro_prior=True)
+    front_end = RadarFrontEnd(config, RES)
+    turn = np.radians(0.8)
+    plain = front_end.register(
+        front_end.prepare_image(render_moved(oxford_scan, 0.0, 0.0, 0.0), 0.0, 0.0, rotation=False),
+        front_end.prepare_image(render_moved(oxford_scan, 1.5, 0.2, turn), 0.25, 0.25, rotation=False),
+        turn=turn,
+    )
+    a = front_end.prepare_image(render_moved(oxford_scan, 0.0, 0.0, -0.2), 0.0, 0.0, rotation=False, heading=0.2)
+    b = front_end.prepare_image(render_moved(oxford_scan, 1.5, 0.2, turn), 0.25, 0.25, rotation=False)
+    mixed = front_end.register(a, b, turn=turn)
+    assert mixed.dx == pytest.approx(plain.dx, abs=0.02 * RES) and mixed.dy == pytest.approx(plain.dy, abs=0.02 * RES)
+    assert mixed.dx == pytest.approx(1.5, abs=0.015 * RES) and mixed.dy == pytest.approx(0.2, abs=0.015 * RES)
+
+
 def test_without_a_turn_the_radar_measures_the_rotation_on_demand(oxford_scan) -> None:
     config = dataclasses.replace(refined_radar_config(), gyro_prior=True)
     front_end = RadarFrontEnd(config, RES)

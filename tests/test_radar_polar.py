@@ -113,7 +113,7 @@ def test_bins_beyond_the_image_corner_are_skipped_without_changing_a_pixel():
         scan = make_scan(uniform_azimuths(0.01), rng.integers(0, 256, (N_AZ, n_bins), dtype=np.uint8))
         image = to_cart(scan)
         assert np.array_equal(image, _full_width_reference(to_cart, scan))
-    assert to_cart._buffer is not None and to_cart._buffer.shape == (N_AZ + 2, 178)
+    assert to_cart._buffer is not None and to_cart._buffer.shape == (N_AZ + 3, 178)
 
 
 def test_non_increasing_azimuths_are_an_error_naming_the_scan():
@@ -126,3 +126,32 @@ def test_non_increasing_azimuths_are_an_error_naming_the_scan():
 def test_power_not_matching_azimuths_is_an_error():
     with pytest.raises(ValueError, match="synthetic.png: power of shape"):
         PolarToCartesian(64, 1.0)(make_scan(uniform_azimuths(), np.zeros((N_AZ - 1, N_BINS), np.uint8)))
+
+
+@pytest.mark.parametrize("heading", [3 * 2.0 * np.pi / N_AZ, 0.01, -0.4, 2.0, 7.0])
+def test_a_turned_rendering_is_the_sweep_seen_by_the_sensor_turned_the_other_way(heading):
+    """Rendered at ``heading``, the pixel at clockwise angle a shows azimuth a +
+    heading: the image of the same power with every azimuth ``heading``
+    smaller, to float rounding of the lookup (whole rows, fractions, more
+    than a turn)."""
+    rng = np.random.default_rng(9)
+    scan = make_scan(uniform_azimuths(0.01), rng.integers(0, 256, (N_AZ, N_BINS), dtype=np.uint8))
+    to_cart = PolarToCartesian(201, 0.2)
+    assert to_cart.turns(scan)
+    turned = to_cart(scan, heading)
+    expected = to_cart(make_scan(scan.azimuths - heading, scan.power))
+    np.testing.assert_allclose(turned, expected, rtol=0, atol=2e-4)
+    assert np.abs(turned - to_cart(scan)).mean() > 0.05  # it did turn
+
+
+def test_a_sweep_of_uneven_azimuths_is_not_turned():
+    az = uniform_azimuths()
+    az[10] += 0.003
+    power = np.zeros((N_AZ, N_BINS), np.uint8)
+    power[:, 50:60] = 255  # a ring at 10-12 m
+    scan = make_scan(az, power)
+    to_cart = PolarToCartesian(64, 1.0)
+    assert not to_cart.turns(scan)
+    assert to_cart(scan).max() == pytest.approx(1.0)  # it still renders unturned
+    with pytest.raises(ValueError, match="synthetic.png: a turned image needs azimuths uniform"):
+        to_cart(scan, 0.1)

@@ -111,6 +111,7 @@ class FusionFilter:
         self._estimate_bias = config.estimate_gyro_bias
         dim_x = 6 if self._estimate_bias else 5
         self._kf = KalmanFilter(dim_x=dim_x, dim_z=3)
+        self._kf.inv = small_inverse  # filterpy's hook; its default np.linalg.inv is 4x slower on these sizes
         std = list(config.initial_std)
         self._kf.x = np.zeros((dim_x, 1))
         if self._estimate_bias:
@@ -138,7 +139,7 @@ class FusionFilter:
         self._moved_at = float("-inf")
         #: start of the first pair of the current run of still radar pairs (None: moving)
         self._still_since: float | None = None
-        self._q_cache: tuple[float, FloatArray] | None = None
+        self._q_terms = self._process_terms()
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
 
@@ -283,23 +284,28 @@ class FusionFilter:
         return f
 
     def process_covariance(self, dt: float) -> FloatArray:
-        """Exact discrete process noise of the white-noise model over ``dt``
-        (the last one is kept: IMU samples come at one fixed spacing, and
-        this runs at every sample)."""
-        if self._q_cache is not None and self._q_cache[0] == dt:
-            return self._q_cache[1]
-        q = np.zeros((self._kf.dim_x, self._kf.dim_x))
-        qv = self._q[[VX, VY, WZ]]
-        qa = self._q[[AX, AY]]
-        q[[VX, VY, WZ], [VX, VY, WZ]] = qv * dt
-        for v, a, qa_i in ((VX, AX, qa[0]), (VY, AY, qa[1])):
-            q[v, v] += qa_i * dt**3 / 3.0
-            q[v, a] = q[a, v] = qa_i * dt**2 / 2.0
-            q[a, a] = qa_i * dt
+        """Exact discrete process noise of the white-noise model over ``dt``:
+        ``Q1 dt + Q2 dt^2 + Q3 dt^3`` with the coefficient matrices made once
+        (the IMU's stamps jitter, so ``dt`` is rarely the previous one)."""
+        q1, q2, q3 = self._q_terms
+        return q1 * dt + q2 * (dt * dt) + q3 * (dt * dt * dt)
+
+    def _process_terms(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The matrices of ``dt``, ``dt^2`` and ``dt^3`` in the process noise:
+        white noise on the rates, and on the accelerations integrated into
+        the velocities (``q dt^3 / 3`` on a velocity, ``q dt^2 / 2`` between it
+        and its acceleration, ``q dt`` on the acceleration)."""
+        n = self._kf.dim_x
+        q1, q2, q3 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+        for i in (VX, VY, WZ):
+            q1[i, i] = self._q[i]
+        for v, a in ((VX, AX), (VY, AY)):
+            q3[v, v] = self._q[a] / 3.0
+            q2[v, a] = q2[a, v] = self._q[a] / 2.0
+            q1[a, a] = self._q[a]
         if self._estimate_bias:
-            q[BIAS, BIAS] = self._config.gyro_bias_noise * dt
-        self._q_cache = (dt, q)
-        return q
+            q1[BIAS, BIAS] = self._config.gyro_bias_noise
+        return q1, q2, q3
 
     def _predict_to(self, t: float) -> None:
         if self._time is None:
@@ -325,6 +331,24 @@ class FusionFilter:
             self._quality_sum += quality
             self._quality_count += 1
         return self._r_radar * scale
+
+
+def small_inverse(m: FloatArray) -> FloatArray:
+    """Inverse of a square matrix: in closed form up to 3 x 3 (the
+    innovation covariances of this filter, inverted at every IMU sample;
+    ``np.linalg.inv`` costs about 20 us a call on them), else numpy's."""
+    n = m.shape[0]
+    if n == 1:
+        return 1.0 / m
+    if n == 2:
+        a, b, c, d = m.ravel().tolist()
+        return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+    if n == 3:
+        a, b, c, d, e, f, g, h, i = m.ravel().tolist()
+        co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
+        adjugate = [[co_a, c * h - b * i, b * f - c * e], [co_b, a * i - c * g, c * d - a * f], [co_c, b * g - a * h, a * e - b * d]]
+        return np.array(adjugate) / (a * co_a + b * co_b + c * co_c)
+    return np.linalg.inv(m)
 
 
 def _turned(v: FloatArray, angle: float) -> FloatArray:

@@ -27,13 +27,15 @@ from pathlib import Path
 from typing import Iterator
 
 from ..config import FdrioConfig
-from ..datasets.base import DatasetError, SequenceReader
+from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..fusion.gyro import GyroIntegral
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
+from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from ..supervise import exit_with_parent
 
 #: scans per run handed to a worker: the seam's duplicate decode costs 1/RUN_LENGTH
-RUN_LENGTH = 32
+#: (whole heading blocks, so that a run starts its own chain of headings)
+RUN_LENGTH = 4 * HEADING_BLOCK
 #: how far back (in selected scans) a scan looks for a readable partner
 MAX_LOOKBACK = 4
 
@@ -64,48 +66,62 @@ class _Worker:
         self.odometry = RadarOdometry(config.radar, resolution)
         self.gyro = gyro
         #: the rotation parts are made per scan only where a pair may need them
-        self.rotation = not (config.radar.gyro_prior and gyro is not None)
+        self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
 
-    def prepare(self, path: Path) -> tuple[PreparedScan | None, str, float]:
-        start = time.perf_counter()
+    def decode(self, path: Path) -> tuple[RadarScan | None, str]:
         try:
-            prepared = self.odometry.front_end.prepare(self.reader.read_scan(path), rotation=self.rotation)
+            return self.reader.read_scan(path), ""
         except DatasetError as err:
-            return None, str(err), time.perf_counter() - start
-        except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
-            return None, f"{path}: {err}", time.perf_counter() - start
-        return prepared, "", time.perf_counter() - start
+            return None, str(err)
 
-    def turn(self, earlier: PreparedScan, later: PreparedScan) -> float | None:
-        return self.gyro.turn(earlier.timestamp, later.timestamp) if self.gyro is not None else None
+    def turn(self, earlier: HeldScan, later: RadarScan) -> float | None:
+        return self.gyro.turn(earlier.scan.timestamp, later.timestamp) if self.gyro is not None else None
+
+    def _first(self, index: int, path: Path) -> tuple[HeldScan | None, str]:
+        """The scan at ``path`` prepared with no partner (None and why, when it cannot be used)."""
+        scan, error = self.decode(path)
+        if scan is None:
+            return None, error
+        try:
+            return self.pairer.first(index, scan), ""
+        except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
+            return None, f"{path}: {err}"
 
     def register_run(self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
         """Outcomes of the scans of ``run``; ``lookback`` are the scans just
         before it (newest last), where its first scan's partner may be."""
-        partner: tuple[int, PreparedScan] | None = None
+        partner: HeldScan | None = None
         for index, path in reversed(lookback):
-            prepared, _, _ = self.prepare(path)
-            if prepared is not None:
-                partner = (index, prepared)
+            partner, _ = self._first(index, path)
+            if partner is not None:
                 break
         outcomes = []
         for index, path in run:
-            prepared, error, load = self.prepare(path)
-            if prepared is None:
-                outcomes.append(ScanOutcome(index, None, None, error, load, 0.0))
+            start = time.perf_counter()
+            if partner is None or index - partner.seq > MAX_LOOKBACK:
+                held, error = self._first(index, path)
+                outcomes.append(ScanOutcome(index, held.scan.timestamp if held else None, None, error, time.perf_counter() - start, 0.0))
+                partner = held or partner
                 continue
-            measurement, seconds, kept = None, 0.0, None
-            if partner is not None and index - partner[0] <= MAX_LOOKBACK:
-                start = time.perf_counter()
-                try:
-                    measurement = self.odometry.register(partner[1], prepared, self.turn(partner[1], prepared))
-                except ValueError as err:  # e.g. a stamp that does not come after its partner's
-                    outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start))
-                    continue
-                seconds = time.perf_counter() - start
-                kept = (partner[1], prepared) if index == keep else None
-            outcomes.append(ScanOutcome(index, prepared.timestamp, measurement, "", load, seconds, kept))
-            partner = (index, prepared)
+            scan, error = self.decode(path)
+            if scan is None:
+                outcomes.append(ScanOutcome(index, None, None, error, time.perf_counter() - start, 0.0))
+                continue
+            turn = self.turn(partner, scan)
+            try:
+                earlier, later = self.pairer.pair(partner, index, scan, turn)
+            except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
+                outcomes.append(ScanOutcome(index, None, None, f"{path}: {err}", time.perf_counter() - start, 0.0))
+                continue
+            load = time.perf_counter() - start
+            try:
+                measurement = self.odometry.register(earlier, later, turn)
+            except ValueError as err:  # e.g. a stamp that does not come after its partner's
+                outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
+                continue
+            kept = (earlier, later) if index == keep else None
+            outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
+            partner = HeldScan(index, scan, later)
         return outcomes
 
 

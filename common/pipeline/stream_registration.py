@@ -34,14 +34,16 @@ from ..config import RadarConfig
 from ..datasets.base import DatasetError
 from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
-from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
+from ..radar.odometry import RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
+from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from .registration import MAX_LOOKBACK
 from .scan_messages import radar_scan_of
 
 #: scans per run in a stream: short, because a run's results wait for the
-#: runs before it (the replay's credit window must hold workers x run_length)
-STREAM_RUN_LENGTH = 8
+#: runs before it (the replay's credit window must hold workers x run_length);
+#: a heading block, so that each run starts its own chain of headings
+STREAM_RUN_LENGTH = HEADING_BLOCK
 
 
 def credit_window(workers: int, run_length: int = STREAM_RUN_LENGTH) -> int:
@@ -91,7 +93,7 @@ class _WorkerState:
     def __init__(self, config: RadarConfig) -> None:
         self.config = config
         self._odometry: dict[float, RadarOdometry] = {}
-        self.previous: tuple[int, PreparedScan] | None = None
+        self.previous: HeldScan | None = None
 
     def odometry(self, resolution: float) -> RadarOdometry:
         if resolution not in self._odometry:
@@ -110,26 +112,31 @@ class _WorkerState:
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, message.error)
         odometry = self.odometry(task.resolution)
         gyro = GyroIntegral.of(task.imu_t, task.imu_wz) if task.imu_t.size else None
+        pairer = ScanPairer(odometry.front_end, rotation=not (self.config.gyro_prior and gyro is not None))
         try:
             scan = radar_scan_of(message)
         except DatasetError as err:  # stored bytes that do not decode
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, str(err))
+        previous = self.previous
+        paired = not task.partner_only and previous is not None and 0 < message.seq - previous.seq <= MAX_LOOKBACK
+        turn = gyro.turn(previous.scan.timestamp, scan.timestamp) if paired and gyro is not None else None
         try:
-            prepared = odometry.front_end.prepare(scan, rotation=not (self.config.gyro_prior and gyro is not None))
+            if paired:
+                earlier, later = pairer.pair(previous, message.seq, scan, turn)
+            else:
+                self.previous = pairer.first(message.seq, scan)
         except ValueError as err:  # a well-formed message the front end cannot use
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, f"{Scan.SCHEMA} {message.seq}: {err}")
-        previous, self.previous = self.previous, (message.seq, prepared)
         if task.partner_only:
             return None
-        if previous is None or not 0 < message.seq - previous[0] <= MAX_LOOKBACK:
-            return StreamResult(task.dispatch, header, prepared.timestamp, None, "")
-        turn = gyro.turn(previous[1].timestamp, prepared.timestamp) if gyro is not None else None
+        if not paired:
+            return StreamResult(task.dispatch, header, scan.timestamp, None, "")
         try:
-            measurement = odometry.register(previous[1], prepared, turn)
+            measurement = odometry.register(earlier, later, turn)
         except ValueError as err:
-            self.previous = previous
             return StreamResult(task.dispatch, header, None, None, str(err))
-        return StreamResult(task.dispatch, header, prepared.timestamp, measurement, "")
+        self.previous = HeldScan(message.seq, scan, later)
+        return StreamResult(task.dispatch, header, later.timestamp, measurement, "")
 
 
 #: cartesian resolution a worker warms its front end at before the run's own is

@@ -31,6 +31,9 @@ from .translation import TranslationEstimator, turn_image
 
 #: width (px) of the raised-cosine edges of the "disc" window and near mask
 WINDOW_TAPER_PX = 16.0
+#: a pair's turn left after the two images' headings (rad) below which the
+#: later image is not turned: float rounding of the headings' sum
+TURN_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class PreparedScan:
     search_spectrum: NDArray[np.complex64] | None = None
     #: when each azimuth was seen (only kept when motion compensation is on)
     timing: SweepTiming | None = None
+    #: how far (rad) the image is turned counter-clockwise on screen from the
+    #: scan as the sensor saw it (see :meth:`RadarFrontEnd.prepare`)
+    heading: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -163,13 +169,25 @@ class RadarFrontEnd:
         """The scan's cartesian image (no window)."""
         return self._to_cartesian(scan)
 
-    def prepare(self, scan: RadarScan, rotation: bool = True) -> PreparedScan:
+    def prepare(self, scan: RadarScan, rotation: bool = True, heading: float = 0.0) -> PreparedScan:
         """Per-scan work: cartesian image, its windowed FFT, and (unless
         ``rotation`` is False: every pair of the scan has a gyro prior) what
         the radar's own rotation step needs; plus the sweep timing, which
-        motion compensation needs."""
+        motion compensation needs.
+
+        ``heading`` (rad): render the image turned counter-clockwise on
+        screen by it, straight from the sweep (see
+        :class:`~fdrio.radar.polar.PolarToCartesian`). Why: a scan rendered at
+        its heading in a chain of gyro turns needs no turning when it is
+        registered, as the later scan of one pair or the earlier of the next
+        (:meth:`register`). A sweep whose azimuths are not uniform is rendered
+        unturned; the prepared scan's ``heading`` says which it got.
+        """
         timing = SweepTiming.of_scan(scan) if self.config.motion_compensation else None
-        return self.prepare_image(self.cartesian(scan), scan.timestamp, float(scan.azimuth_times[-1]), scan.source, timing, rotation)
+        if heading != 0.0 and (timing is not None or not self._to_cartesian.turns(scan)):
+            heading = 0.0  # de-skewing works on the unturned image
+        image = self._to_cartesian(scan, heading)
+        return self.prepare_image(image, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, timing, rotation, heading)
 
     def prepare_image(
         self,
@@ -179,13 +197,14 @@ class RadarFrontEnd:
         source: str = "",
         timing: SweepTiming | None = None,
         rotation: bool = True,
+        heading: float = 0.0,
     ) -> PreparedScan:
         """As :meth:`prepare` for a ready cartesian image (synthetic tests,
-        plots, de-skewed images)."""
+        plots, de-skewed images), turned by ``heading`` already."""
         if image.shape != (self.config.image_size, self.config.image_size):
             raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
         image = np.ascontiguousarray(image, dtype=np.float32)
-        prepared = PreparedScan(timestamp, end_time, source, image, self._translation.spectrum(image), None, timing=timing)
+        prepared = PreparedScan(timestamp, end_time, source, image, self._translation.spectrum(image), None, timing=timing, heading=heading)
         return self._with_rotation_parts(prepared) if rotation else prepared
 
     def _with_rotation_parts(self, prepared: PreparedScan) -> PreparedScan:
@@ -200,6 +219,8 @@ class RadarFrontEnd:
         return dataclasses.replace(prepared, signature=signature, search_image=small, search_spectrum=self._search.spectrum(small))
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
+        if angle == 0.0:  # rendered at the headings the pair needs: its spectrum is ready
+            return self._translation.correlate_spectra(earlier.spectrum, later.spectrum, refinement=refinement)
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
         return self._translation.correlate(earlier.spectrum, turned, refinement=refinement)
 
@@ -280,16 +301,37 @@ class RadarFrontEnd:
         ``turn``: the gyro's integrated turn over the pair (rad), or None.
         With ``gyro_prior`` on and a turn given, the later image is turned back
         by it and only the translation is correlated; otherwise the radar's
-        own rotation step runs."""
+        own rotation step runs.
+
+        The images may be rendered turned (their ``heading``): the steps then
+        work on the turn left between the two renderings (none, for a later
+        scan rendered at the earlier's heading plus the gyro's turn), and the
+        shift, measured in the earlier image as rendered, is turned back into
+        the earlier scan's frame."""
         source = "radar"
+        offset = later.heading - earlier.heading
         if turn is not None and self.config.gyro_prior:
-            angle, rotation_quality, peak, source = float(turn), 0.0, None, "gyro"
+            angle, rotation_quality, source = float(turn), 0.0, "gyro"
+            residual = angle - offset
+            peak = self.translation(earlier, later, 0.0 if abs(residual) < TURN_TOLERANCE else residual)
         else:
-            angle, rotation_quality, peak = self._rotation_and_peak(earlier, later)
-        if peak is None:
-            peak = self.translation(earlier, later, angle)
-        rows, cols = peak.shift
+            residual, rotation_quality, found = self._rotation_and_peak(earlier, later)
+            angle = residual + offset
+            peak = found if found is not None else self.translation(earlier, later, residual)
+        rows, cols = unturned_shift(peak.shift, earlier.heading)
         return Registration(rows * self.resolution, cols * self.resolution, angle, peak.height, rotation_quality, source)
+
+
+def unturned_shift(shift: tuple[float, ...], heading: float) -> tuple[float, float]:
+    """A (rows, columns) shift measured between images turned counter-clockwise
+    on screen by ``heading``, in the unturned images' pixels. Rows point
+    down and columns right, so the screen's counter-clockwise turn of a
+    (row, column) vector is the usual rotation matrix; this undoes it."""
+    if heading == 0.0:
+        return float(shift[0]), float(shift[1])
+    c, s = np.cos(heading), np.sin(heading)
+    rows, cols = shift
+    return float(c * rows + s * cols), float(-s * rows + c * cols)
 
 
 def measurement(earlier: PreparedScan, later: PreparedScan, registration: Registration, min_quality: float) -> RadarMeasurement:
@@ -333,6 +375,8 @@ class RadarOdometry:
         assert self._deskewer is not None
         if prepared.timing is None:
             raise ValueError(f"{prepared.source}: motion compensation needs the sweep timing (prepare with motion_compensation on)")
+        if prepared.heading != 0.0:
+            raise ValueError(f"{prepared.source}: motion compensation needs the unturned image (prepared at heading 0)")
         image = self._deskewer(prepared.image, prepared.timing, velocity)
         rotation = prepared.signature is not None
         return self.front_end.prepare_image(image, prepared.timestamp, prepared.end_time, prepared.source, prepared.timing, rotation)

@@ -18,6 +18,11 @@ drives forward, which way it turns) depends on this convention:
 The geometry that does not change between scans (range and angle of every
 pixel) is computed once; only the azimuth -> row lookup follows the scan, and
 it is cached for scans that share the previous one's azimuths.
+
+A sweep of uniform azimuths can also be rendered turned (see
+:meth:`PolarToCartesian.__call__`): the turn is then a shift of the azimuth
+rows, so the turned image costs what the plain one does and is read straight
+from the sweep, with no second interpolation.
 """
 
 from __future__ import annotations
@@ -60,6 +65,21 @@ def azimuth_row_lookup(azimuths: NDArray[np.float64], angles: NDArray[np.float64
     return np.interp(rel, padded_az, np.arange(padded_az.size, dtype=np.float64)).astype(np.float32)
 
 
+#: how far (rad) an azimuth step may be from a whole turn's ``2 pi / M`` for
+#: the sweep to count as uniform: float rounding only (the real Oxford
+#: azimuths, whole encoder counts, are within 1e-15)
+UNIFORM_TOLERANCE = 1e-9
+
+
+def uniform_sweep(azimuths: NDArray[np.float64]) -> bool:
+    """Whether the azimuths step by exactly ``2 pi / M`` (``M`` of them) over
+    a whole turn, up to :data:`UNIFORM_TOLERANCE`."""
+    az = np.unwrap(np.asarray(azimuths, dtype=np.float64))
+    if az.ndim != 1 or az.size < 2:
+        return False
+    return bool(np.all(np.abs(np.diff(az) - 2.0 * np.pi / az.size) <= UNIFORM_TOLERANCE))
+
+
 class PolarToCartesian:
     """Resamples polar scans onto one fixed cartesian grid (bilinear, cv2.remap)."""
 
@@ -75,9 +95,12 @@ class PolarToCartesian:
         self._u: FloatImage | None = None
         self._v_key: bytes | None = None
         self._v: FloatImage | None = None
+        #: whether the cached azimuths are uniform over a whole turn (see :meth:`turns`)
+        self._v_uniform = False
         #: range bins any pixel reads (with the range map)
         self._bins_used = 0
         self._buffer: FloatImage | None = None
+        self._v_turned: FloatImage | None = None
 
     def _range_map(self, range_resolution: float, range_offset: float) -> FloatImage:
         key = (range_resolution, range_offset)
@@ -93,32 +116,63 @@ class PolarToCartesian:
         key = np.ascontiguousarray(azimuths, dtype=np.float64).tobytes()
         if self._v_key != key:
             self._v = azimuth_row_lookup(azimuths, self._angle, source)
+            self._v_uniform = uniform_sweep(azimuths)
             self._v_key = key
         assert self._v is not None
         return self._v
 
-    def __call__(self, scan: RadarScan) -> FloatImage:
-        """The scan's power (0..1) on the cartesian grid; zero beyond the last bin."""
+    def turns(self, scan: RadarScan) -> bool:
+        """Whether ``scan`` can be rendered turned (its azimuths are uniform
+        over a whole turn, as a Navtech encoder gives them)."""
+        self._azimuth_map(scan.azimuths, scan.source)
+        return self._v_uniform
+
+    def __call__(self, scan: RadarScan, heading: float = 0.0) -> FloatImage:
+        """The scan's power (0..1) on the cartesian grid; zero beyond the last bin.
+
+        ``heading`` (rad): the image turned counter-clockwise on screen by it
+        about the sensor, as :func:`fdrio.radar.translation.turn_image` turns
+        it, but read straight from the sweep: the pixel at clockwise angle
+        ``a`` shows the azimuth ``a + heading``. With uniform azimuths that is
+        the plain lookup shifted by ``heading / step`` rows: a whole number of
+        rows taken by the order in which the rows are copied, and the
+        fraction added to the lookup. Only for scans that :meth:`turns`.
+        """
         if scan.power.ndim != 2 or scan.power.shape[0] != scan.azimuths.shape[0]:
             raise ValueError(f"{scan.source}: power of shape {scan.power.shape} does not match {scan.azimuths.shape[0]} azimuths")
         u = self._range_map(scan.range_resolution, scan.range_offset)
         v = self._azimuth_map(scan.azimuths, scan.source)
-        padded = self._padded(scan.power, self._bins_used)
+        rows = 0
+        if heading != 0.0:
+            if not self._v_uniform:
+                raise ValueError(f"{scan.source}: a turned image needs azimuths uniform over a whole turn")
+            shift = heading * scan.azimuths.shape[0] / (2.0 * np.pi)
+            rows = int(np.floor(shift))
+            if self._v_turned is None or self._v_turned.shape != v.shape:
+                self._v_turned = np.empty_like(v)
+            v = np.add(v, np.float32(shift - rows), out=self._v_turned)
+        padded = self._padded(scan.power, self._bins_used, rows)
         return cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
-    def _padded(self, power: NDArray[np.uint8], bins: int) -> FloatImage:
+    def _padded(self, power: NDArray[np.uint8], bins: int, rows: int = 0) -> FloatImage:
         """The power (0..1) of the bins the grid reaches, crossover-padded
-        (``[last row, rows, first row]``), in a buffer kept between scans.
+        (``[last row, rows, first row, second row]``, the rows taken from
+        ``rows`` on, circularly: a turn by whole rows), in a buffer kept
+        between scans. The second row after the crossover is read only by a
+        turned lookup, which adds up to one row to the plain one.
 
         Why: the image's corner lies at about half the sensor's range, so
         the bins beyond it (read by no pixel: bilinear reads bins floor(u)
         and floor(u) + 1) are not converted, and a fresh 5 MB float array
         per scan costs page faults; measured 1.8 -> 1.2 ms per Boreas scan,
         the same image to the bit."""
-        rows, used = power.shape[0] + 2, min(bins, power.shape[1])
-        if self._buffer is None or self._buffer.shape != (rows, used):
-            self._buffer = np.empty((rows, used), np.float32)
-        np.multiply(power[:, :used], np.float32(1.0 / 255.0), out=self._buffer[1:-1], casting="unsafe")
-        self._buffer[0] = self._buffer[-2]
-        self._buffer[-1] = self._buffer[1]
+        n, used = power.shape[0], min(bins, power.shape[1])
+        if self._buffer is None or self._buffer.shape != (n + 3, used):
+            self._buffer = np.empty((n + 3, used), np.float32)
+        first = rows % n
+        scale = np.float32(1.0 / 255.0)
+        np.multiply(power[first:, :used], scale, out=self._buffer[1 : n + 1 - first], casting="unsafe")
+        np.multiply(power[:first, :used], scale, out=self._buffer[n + 1 - first : n + 1], casting="unsafe")
+        self._buffer[0] = self._buffer[n]
+        self._buffer[n + 1 : n + 3] = self._buffer[1:3]
         return self._buffer

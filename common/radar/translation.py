@@ -65,8 +65,13 @@ class TranslationEstimator:
         """Peak of the phase correlation of the (turned-back) later image against
         the earlier spectrum: shift (rows, columns) in pixels and height, where
         1 means the two windowed images are the same up to the shift."""
-        later = self.fft.forward_view(later_turned, self.window)
-        cross_power(earlier_spectrum, later, self._weight, out=self.fft.inverse_buffer)
+        return self.correlate_spectra(earlier_spectrum, self.fft.forward_view(later_turned, self.window), refinement)
+
+    def correlate_spectra(self, earlier_spectrum: NDArray[np.complexfloating], later_spectrum: NDArray[np.complexfloating], refinement: str | None = None) -> Peak:
+        """As :meth:`correlate`, for a later image whose windowed spectrum is
+        made already (:meth:`spectrum`): an image rendered at the turn the
+        pair needs."""
+        cross_power(earlier_spectrum, later_spectrum, self._weight, out=self.fft.inverse_buffer)
         surface = self.fft.inverse_view()
         peak = find_peak(surface, self.peak_refinement if refinement is None else refinement)
         return Peak(peak.shift, peak.height / self._norm)
