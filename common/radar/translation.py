@@ -58,8 +58,8 @@ class TranslationEstimator:
             self._norm = 1.0
 
     def spectrum(self, image: NDArray[np.float32]) -> NDArray[np.complex64]:
-        """rfft2 of the windowed image."""
-        return self.fft.forward(image * self.window if self.window is not None else image)
+        """rfft2 of the windowed image (a new array: it is kept with the scan)."""
+        return self.fft.forward_view(image, self.window).copy()
 
     def correlate(self, earlier_spectrum: NDArray[np.complexfloating], later_turned: NDArray[np.float32], refinement: str | None = None) -> Peak:
         """Peak of the phase correlation of the (turned-back) later image against
