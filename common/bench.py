@@ -143,7 +143,10 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
     the gyro's turn there is no rotation step) and the total per scan
     (polar->cart + prepare + register). Repetitions cycle through the
     consecutive pairs of ``scans``; the gyro's turn is the radar's own angle
-    of the pair, which costs the same as any other."""
+    of the pair, which costs the same as any other. With the gyro's turn the
+    scans are rendered at their headings in the chain of those turns, as
+    the runs register them (:mod:`fdrio.pipeline.pairing`): the polar warp is
+    then a turned one, and the translation needs no turning."""
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
     if scans is None:
@@ -155,15 +158,20 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
         front_end = RadarFrontEnd(config, resolution)
         rotation = not config.gyro_prior
         prepared = [front_end.prepare(s) for s in scans]
+        turns = [front_end.rotation(a, b)[0] for a, b in zip(prepared, prepared[1:])]
+        headings = list(np.cumsum([0.0, *turns])) if config.gyro_prior else [0.0] * len(scans)
+        if config.gyro_prior:
+            prepared = [front_end.prepare(s, rotation=False, heading=h) for s, h in zip(scans, headings)]
         pairs = list(zip(prepared, prepared[1:]))
-        turned = [(a, b, front_end.rotation(a, b)[0]) for a, b in pairs]
-        scan_it, prepared_it, pair_it, turned_it = (itertools.cycle(x) for x in (scans, prepared, pairs, turned))
+        turned = [(a, b, turn - (b.heading - a.heading)) for (a, b), turn in zip(pairs, turns)]
+        gyro_pairs = [(a, b, turn) for (a, b), turn in zip(pairs, turns)]
+        scan_it, prepared_it, pair_it, turned_it, gyro_it = (itertools.cycle(x) for x in (zip(scans, headings), prepared, pairs, turned, gyro_pairs))
         stages = {
-            "polar->cart": lambda: front_end.cartesian(next(scan_it)),
+            "polar->cart": lambda: front_end.cartesian(*next(scan_it)),
             "prepare": lambda: front_end.prepare_image(next(prepared_it).image, 0.0, 0.0, rotation=rotation),
             "rotation": (lambda: front_end.rotation(*next(pair_it))) if rotation else None,
             "translation": lambda: front_end.translation(*next(turned_it)),
-            "register": (lambda: front_end.register(*next(pair_it))) if rotation else (lambda: front_end.register(*next(turned_it))),
+            "register": (lambda: front_end.register(*next(pair_it))) if rotation else (lambda: front_end.register(*next(gyro_it))),
         }
         timed = {stage: Timing("radar", name, stage, *_timed(fn, repeats)) for stage, fn in stages.items() if fn is not None}
         timed.setdefault("rotation", Timing("radar", name, "rotation", (0.0,) * repeats, (0.0,) * repeats))

@@ -165,9 +165,10 @@ class RadarFrontEnd:
             fft_threads=config.fft_threads,
         )
 
-    def cartesian(self, scan: RadarScan) -> NDArray[np.float32]:
-        """The scan's cartesian image (no window)."""
-        return self._to_cartesian(scan)
+    def cartesian(self, scan: RadarScan, heading: float = 0.0) -> NDArray[np.float32]:
+        """The scan's cartesian image (no window), turned by ``heading`` (see
+        :meth:`prepare`; only for a sweep of uniform azimuths)."""
+        return self._to_cartesian(scan, heading)
 
     def prepare(self, scan: RadarScan, rotation: bool = True, heading: float = 0.0) -> PreparedScan:
         """Per-scan work: cartesian image, its windowed FFT, and (unless
@@ -219,7 +220,7 @@ class RadarFrontEnd:
         return dataclasses.replace(prepared, signature=signature, search_image=small, search_spectrum=self._search.spectrum(small))
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
-        if angle == 0.0:  # rendered at the headings the pair needs: its spectrum is ready
+        if abs(angle) < TURN_TOLERANCE:  # rendered at the headings the pair needs: its spectrum is ready
             return self._translation.correlate_spectra(earlier.spectrum, later.spectrum, refinement=refinement)
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
         return self._translation.correlate(earlier.spectrum, turned, refinement=refinement)
@@ -312,8 +313,7 @@ class RadarFrontEnd:
         offset = later.heading - earlier.heading
         if turn is not None and self.config.gyro_prior:
             angle, rotation_quality, source = float(turn), 0.0, "gyro"
-            residual = angle - offset
-            peak = self.translation(earlier, later, 0.0 if abs(residual) < TURN_TOLERANCE else residual)
+            peak = self.translation(earlier, later, angle - offset)
         else:
             residual, rotation_quality, found = self._rotation_and_peak(earlier, later)
             angle = residual + offset
