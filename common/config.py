@@ -76,6 +76,13 @@ class RadarConfig:
     #: depends on the angle (none at exactly 0), which biases the angle search
     #: towards 0 on real scans; cubic blurs far less
     turn_interpolation: str = "linear"
+    #: how the polar-to-cartesian warp interpolates the sweep's 8-bit levels:
+    #: "float" (the Boreas devkit's way, as the paper: levels / 255 in float,
+    #: then bilinear) or "8bit" (bilinear on the levels, rounded to a level:
+    #: the data's own precision, and the warp's source a quarter the size, so
+    #: it takes about 3 ms less per scan; the drift moved by under 0.001 % on
+    #: five simulated drives, README "Speed")
+    cartesian_levels: str = "float"
     #: half-width and step (degrees) of the "translation_peak" angle search
     rotation_search_span: float = 1.0
     rotation_search_step: float = 0.25
@@ -426,6 +433,8 @@ def validate(config: FdrioConfig) -> None:
         )
     if r.rotation_search_downsample < 1 or r.image_size % r.rotation_search_downsample:
         raise ConfigError(f"radar.rotation_search_downsample must be >= 1 and divide image_size, got {r.rotation_search_downsample}")
+    if r.cartesian_levels not in ("float", "8bit"):
+        raise ConfigError(f"radar.cartesian_levels must be 'float' or '8bit', got {r.cartesian_levels!r}")
     if r.turn_interpolation not in ("linear", "cubic"):
         raise ConfigError(f"radar.turn_interpolation must be 'linear' or 'cubic', got {r.turn_interpolation!r}")
     if not 0.0 <= r.rotation_whitening <= 1.0:

@@ -27,7 +27,8 @@ def _paper(config: FdrioConfig) -> FdrioConfig:
 
 def _refined(config: FdrioConfig) -> FdrioConfig:
     """The best configuration measured (README, "Ablation"). Radar: the
-    small-angle and sub-pixel fixes of the front end, and each pair's
+    small-angle and sub-pixel fixes of the front end, the polar warp on the
+    8-bit levels (as accurate, faster: README "Speed"), and each pair's
     rotation taken from the gyro where the IMU covers it (the radar then
     measures the translation; without an IMU it falls back to its own
     rotation). Filter: the gyro bias estimated on line (a 6th state), learned
@@ -36,7 +37,7 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
     velocity fused as the mean over its pair; the rotating-frame term; the
     trapezoid rule between events; the radar noise as ``fdrio noise``
     measures it (:data:`MEASURED_RADAR_NOISE`)."""
-    config.radar = dataclasses.replace(refined_radar_config(config.radar), gyro_prior=True)
+    config.radar = dataclasses.replace(refined_radar_config(config.radar), gyro_prior=True, cartesian_levels="8bit")
     config.kalman = dataclasses.replace(
         config.kalman,
         estimate_gyro_bias=True,

@@ -37,6 +37,7 @@ def test_refined_config_keeps_the_base_geometry():
         ("rotation_search_downsample", 0),
         ("rotation_search_downsample", 3),  # does not divide 640
         ("turn_interpolation", "nearest"),
+        ("cartesian_levels", "16bit"),
         ("peak_refinement", "sinc"),
     ],
 )

@@ -155,3 +155,16 @@ def test_a_sweep_of_uneven_azimuths_is_not_turned():
     assert to_cart(scan).max() == pytest.approx(1.0)  # it still renders unturned
     with pytest.raises(ValueError, match="synthetic.png: a turned image needs azimuths uniform"):
         to_cart(scan, 0.1)
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.3])
+def test_the_8bit_warp_is_the_float_warp_rounded_to_a_level(heading):
+    rng = np.random.default_rng(4)
+    scan = make_scan(uniform_azimuths(0.01), rng.integers(0, 256, (N_AZ, N_BINS), dtype=np.uint8))
+    exact = PolarToCartesian(201, 0.2)(scan, heading)
+    levels = PolarToCartesian(201, 0.2, "8bit")(scan, heading)
+    assert levels.dtype == np.float32
+    np.testing.assert_allclose(levels, exact, rtol=0, atol=0.5 / 255 + 1e-4)  # bilinear weights in 1/32 steps
+    np.testing.assert_allclose(levels * 255, np.round(levels * 255), rtol=0, atol=1e-3)  # whole levels
+    with pytest.raises(ValueError, match="unknown cartesian levels"):
+        PolarToCartesian(201, 0.2, "16bit")

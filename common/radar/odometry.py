@@ -139,7 +139,7 @@ class RadarFrontEnd:
         self.config = config
         self.resolution = resolution
         size = config.image_size
-        self._to_cartesian = PolarToCartesian(size, resolution)
+        self._to_cartesian = PolarToCartesian(size, resolution, config.cartesian_levels)
         self._translation = TranslationEstimator(
             size,
             build_window(config, size, resolution),

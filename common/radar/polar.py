@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from ..datasets.base import RadarScan
 
 FloatImage = NDArray[np.float32]
+SourceImage = NDArray[np.float32] | NDArray[np.uint8]
 
 
 def pixel_coordinates(size: int, resolution: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -80,12 +81,26 @@ def uniform_sweep(azimuths: NDArray[np.float64]) -> bool:
     return bool(np.all(np.abs(np.diff(az) - 2.0 * np.pi / az.size) <= UNIFORM_TOLERANCE))
 
 
-class PolarToCartesian:
-    """Resamples polar scans onto one fixed cartesian grid (bilinear, cv2.remap)."""
+#: the interpolation of the levels: (dtype of the warp's source, float levels per source unit)
+LEVELS = {"float": (np.float32, 1.0 / 255.0), "8bit": (np.uint8, 1.0)}
 
-    def __init__(self, size: int, resolution: float) -> None:
+
+class PolarToCartesian:
+    """Resamples polar scans onto one fixed cartesian grid (bilinear, cv2.remap).
+
+    ``levels``: "float" interpolates the levels / 255 in float, as the Boreas
+    devkit does; "8bit" interpolates the 8-bit levels themselves and rounds
+    to a level (cv2's fixed-point bilinear), then scales to 0..1. The source
+    of the warp is then a quarter the size, which is what makes it faster:
+    the warp reads it in no cache-friendly order.
+    """
+
+    def __init__(self, size: int, resolution: float, levels: str = "float") -> None:
         if size < 2 or resolution <= 0:
             raise ValueError(f"cartesian image needs size >= 2 and a positive resolution, got {size}, {resolution}")
+        if levels not in LEVELS:
+            raise ValueError(f"unknown cartesian levels {levels!r} (known: {', '.join(LEVELS)})")
+        self._source_type, self._source_scale = LEVELS[levels]
         self.size = size
         self.resolution = resolution
         x, y = pixel_coordinates(size, resolution)
@@ -152,10 +167,13 @@ class PolarToCartesian:
                 self._v_turned = np.empty_like(v)
             v = np.add(v, np.float32(shift - rows), out=self._v_turned)
         padded = self._padded(scan.power, self._bins_used, rows)
-        return cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        image = cv2.remap(padded, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        if image.dtype == np.float32:
+            return image
+        return np.multiply(image, np.float32(1.0 / 255.0), dtype=np.float32)
 
-    def _padded(self, power: NDArray[np.uint8], bins: int, rows: int = 0) -> FloatImage:
-        """The power (0..1) of the bins the grid reaches, crossover-padded
+    def _padded(self, power: NDArray[np.uint8], bins: int, rows: int = 0) -> SourceImage:
+        """The power (0..1, or the 8-bit levels) of the bins the grid reaches, crossover-padded
         (``[last row, rows, first row, second row]``, the rows taken from
         ``rows`` on, circularly: a turn by whole rows), in a buffer kept
         between scans. The second row after the crossover is read only by a
@@ -168,9 +186,9 @@ class PolarToCartesian:
         the same image to the bit."""
         n, used = power.shape[0], min(bins, power.shape[1])
         if self._buffer is None or self._buffer.shape != (n + 3, used):
-            self._buffer = np.empty((n + 3, used), np.float32)
+            self._buffer = np.empty((n + 3, used), self._source_type)
         first = rows % n
-        scale = np.float32(1.0 / 255.0)
+        scale = self._source_type(self._source_scale)
         np.multiply(power[first:, :used], scale, out=self._buffer[1 : n + 1 - first], casting="unsafe")
         np.multiply(power[:first, :used], scale, out=self._buffer[n + 1 - first : n + 1], casting="unsafe")
         self._buffer[0] = self._buffer[n]
