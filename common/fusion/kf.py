@@ -140,6 +140,7 @@ class FusionFilter:
         #: start of the first pair of the current run of still radar pairs (None: moving)
         self._still_since: float | None = None
         self._q_terms = self._process_terms()
+        self._identity = np.eye(self._kf.dim_x)
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
 
@@ -275,7 +276,7 @@ class FusionFilter:
     # -- model ----------------------------------------------------------
     def transition(self, dt: float) -> FloatArray:
         """State transition over ``dt`` (constant acceleration)."""
-        f = np.eye(self._kf.dim_x)
+        f = self._identity.copy()
         f[VX, AX] = f[VY, AY] = dt
         if self._config.rotating_frame:
             wz = float(self._kf.x[WZ, 0])

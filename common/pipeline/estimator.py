@@ -94,8 +94,9 @@ class Fusion:
     def _advance(self, t: float, before: NDArray[np.float64], after: NDArray[np.float64]) -> Pose:
         """Integrate from the last event to ``t`` with the velocities after the
         previous event (``before``) and after this one (``after``)."""
-        velocity = 0.5 * (before + after) if self._config.integration == "trapezoid" else before
-        return self._integrator.advance(t, *map(float, velocity))
+        if self._config.integration == "trapezoid":
+            return self._integrator.advance(t, *(0.5 * (float(b) + float(a)) for b, a in zip(before, after)))
+        return self._integrator.advance(t, *map(float, before))
 
     def on_imu(self, event: ImuEvent) -> FusedState | None:
         """Apply one IMU sample; ``None`` when the IMU is not fused."""
