@@ -14,6 +14,7 @@ import pytest
 
 from fdrio.config import FdrioConfig, KalmanConfig
 from fdrio.datasets.oxford import OxfordReader
+from fdrio.evaluation.report import aligned_later_image
 from fdrio.fusion.gyro import GyroIntegral
 from fdrio.fusion.kf import FusionFilter
 from fdrio.pipeline import Fusion, ImuEvent
@@ -130,6 +131,20 @@ def test_a_later_scan_rendered_at_another_heading_is_turned_by_what_is_left(oxfo
     mixed = front_end.register(a, b, turn=turn)
     assert mixed.dx == pytest.approx(plain.dx, abs=0.02 * RES) and mixed.dy == pytest.approx(plain.dy, abs=0.02 * RES)
     assert mixed.dx == pytest.approx(1.5, abs=0.015 * RES) and mixed.dy == pytest.approx(0.2, abs=0.015 * RES)
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.7])
+def test_the_registration_figure_aligns_a_pair_rendered_at_its_headings(oxford_scan, heading) -> None:
+    config = dataclasses.replace(refined_radar_config(), gyro_prior=True)
+    front_end = RadarFrontEnd(config, RES)
+    turn = np.radians(3.0)
+    a = front_end.prepare_image(render_moved(oxford_scan, 0.0, 0.0, -heading), 0.0, 0.0, rotation=False, heading=heading)
+    b = front_end.prepare_image(render_moved(oxford_scan, 2.0, 0.5, -heading), 0.25, 0.25, rotation=False, heading=heading + turn)
+    aligned = aligned_later_image(a, b, front_end.register(a, b, turn=turn), RES)
+    yy, xx = np.mgrid[: a.image.shape[0], : a.image.shape[1]]
+    inside = np.hypot(yy - a.image.shape[0] / 2, xx - a.image.shape[1] / 2) < 250
+    unaligned_error = np.abs(b.image - a.image)[inside].mean()
+    assert np.abs(aligned - a.image)[inside].mean() < 0.5 * unaligned_error
 
 
 def test_without_a_turn_the_radar_measures_the_rotation_on_demand(oxford_scan) -> None:

@@ -31,19 +31,22 @@ from ..geometry import interpolate_poses
 from ..config import FdrioConfig
 from ..datasets.base import SequenceReader
 from ..pipeline.offline import RunResult, cart_resolution, run_offline
-from ..radar.odometry import PreparedScan, Registration
+from ..radar.odometry import PreparedScan, Registration, unturned_shift
 from ..radar.translation import turn_image
 from .ape import absolute_pose_error
 from .formats import write_boreas, write_kitti, write_tum
 from .kitti import EvaluationError, Metrics, anchor_to_ground_truth, default_step, evaluate_trajectory, match_to_ground_truth
 
 
-def aligned_later_image(later: PreparedScan, registration: Registration, resolution: float) -> NDArray[np.float32]:
-    """The later scan's image moved into the earlier scan's frame by the
-    estimated motion (turned back, then shifted back): for the registration
-    figure, where a good estimate makes the two images coincide."""
-    turned = turn_image(later.image, registration.dyaw)
-    shift = np.float32([[1, 0, -registration.dy / resolution], [0, 1, -registration.dx / resolution]])
+def aligned_later_image(earlier: PreparedScan, later: PreparedScan, registration: Registration, resolution: float) -> NDArray[np.float32]:
+    """The later scan's image moved into the earlier one's by the estimated
+    motion (turned back, then shifted back): for the registration figure,
+    where a good estimate makes the two images coincide. Both images may be
+    rendered turned (their ``heading``): the turn left between them is undone,
+    and the shift is turned into the earlier image as rendered."""
+    turned = turn_image(later.image, registration.dyaw - (later.heading - earlier.heading))
+    rows, cols = unturned_shift((registration.dx / resolution, registration.dy / resolution), -earlier.heading)
+    shift = np.float32([[1, 0, -cols], [0, 1, -rows]])
     size = turned.shape[0]
     return cv2.warpAffine(turned, shift, (size, size), flags=cv2.INTER_LINEAR, borderValue=0.0)
 
@@ -161,7 +164,7 @@ def _write_plots(result: RunResult, out_dir: Path, metrics: Metrics | None, reso
             plots.plot_registration(
                 earlier.image,
                 later.image,
-                aligned_later_image(later, registration, resolution),
+                aligned_later_image(earlier, later, registration, resolution),
                 out_dir / "registration.png",
                 title=f"{result.sequence}: dx {registration.dx:.2f} m, dy {registration.dy:.2f} m, "
                 f"dyaw {np.degrees(registration.dyaw):.2f} deg",
