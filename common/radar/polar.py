@@ -114,7 +114,7 @@ class PolarToCartesian:
         self._v_uniform = False
         #: range bins any pixel reads (with the range map)
         self._bins_used = 0
-        self._buffer: FloatImage | None = None
+        self._buffer: SourceImage | None = None
         self._v_turned: FloatImage | None = None
 
     def _range_map(self, range_resolution: float, range_offset: float) -> FloatImage:
