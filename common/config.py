@@ -178,6 +178,13 @@ class KalmanConfig:
     #: stop in a turn and goes on within a second still turns, slowly, and
     #: holding its yaw rate at zero then teaches the bias that turn
     stationary_hold_after_s: float = 0.0
+    #: with ``stationary_hold`` and ``estimate_gyro_bias``: when a held stop
+    #: ends, take back what the held updates taught the bias since the start
+    #: of the last pair that said "still" by ``stationary_speed`` itself (not
+    #: by the exit hysteresis). Why: a car pulling away in a turn turns
+    #: slowly before the radar or the IMU can tell it moves, and the held zero
+    #: rate reads that turn as bias (3e-4 rad/s in one 0.5 s pull-away)
+    stationary_rollback: bool = False
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
     #: "trapezoid" (the mean of the velocities after both events: exact for a

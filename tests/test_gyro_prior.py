@@ -275,6 +275,44 @@ def test_one_noisy_radar_pair_does_not_cut_a_stop_in_two() -> None:
     kf.process_radar(5.25, 0.2, 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
     assert not kf.stationary  # clearly moving ends it
 
+def _pull_away_in_a_turn(config: KalmanConfig, seed: int = 8) -> FusionFilter:
+    """A 5 s stop, then a car pulling away in a right turn: its yaw rate
+    ramps from 0 to -8 mrad/s over 0.5 s while the radar pairs read 0.04 and
+    0.09 m/s (still, then held by the exit hysteresis) and the gyro stays
+    within the stop's spread; the next pair reads 0.3 m/s."""
+    rng = np.random.default_rng(seed)
+    kf = _stop(config, 5.0, true_wz=0.0, seed=seed)
+    speeds = (0.04, 0.09, 0.3)
+    for k in range(1, 151):
+        t = 5.0 + k * 0.005
+        true_wz = -0.008 * min(k / 100, 1.0)
+        kf.process_imu(t, true_wz + 0.004 + 0.002 * rng.standard_normal(), 0.0, 0.0)
+        if k % 50 == 0:
+            kf.process_radar(t, speeds[k // 50 - 1], 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
+    return kf
+
+
+def test_pulling_away_in_a_turn_teaches_the_bias_nothing_with_the_rollback() -> None:
+    """The held zero rate reads the slow start of the turn as bias; the
+    rollback takes the bias back to before the last still pair, so it stays
+    at the stop's mean gyro (4 mrad/s, to its noise)."""
+    held = _pull_away_in_a_turn(GATED)
+    rolled = _pull_away_in_a_turn(dataclasses.replace(GATED, stationary_rollback=True))
+    assert not held.stationary and not rolled.stationary
+    tolerance = 3 * 0.002 / np.sqrt(900)
+    assert held.gyro_bias < 0.004 - tolerance  # the turn taken for bias
+    assert rolled.gyro_bias == pytest.approx(0.004, abs=tolerance)
+    assert np.all(np.linalg.eigvalsh(rolled._kf.P) > 0)  # the dropped cross-covariances leave P positive
+
+
+def test_the_rollback_changes_nothing_while_the_stop_goes_on() -> None:
+    """Saving the bias at each still pair does not change the filter: a stop
+    that has not ended is the same with and without the rollback."""
+    held = _stop(GATED, 5.0, true_wz=0.0)
+    rolled = _stop(dataclasses.replace(GATED, stationary_rollback=True), 5.0, true_wz=0.0)
+    assert rolled.gyro_bias == held.gyro_bias and np.array_equal(rolled.state, held.state)
+
+
 # --- integration -----------------------------------------------------------------------
 def _fusion(**kalman: object) -> Fusion:
     config = FdrioConfig()

@@ -14,7 +14,9 @@ one's effect on their own data, in the order they were added:
 5. + the trapezoid rule between events;
 6. + the radar noise as ``fdrio noise`` measures it;
 7. + a stop counts once it has lasted 1.5 s (its gyro mean since its start
-   is then the bias; shorter ones may be rolling stops in a turn): the
+   is then the bias; shorter ones may be rolling stops in a turn);
+8. + what a stop's last moments taught the bias is taken back when it ends
+   (a pull-away in a turn starts turning before it reads as moving): the
    default preset.
 
 The radar front end runs twice (with and without the gyro's turn); the filter
@@ -38,7 +40,7 @@ Change = Callable[[FdrioConfig], None]
 def _first_refined(config: FdrioConfig) -> None:
     config.radar = dataclasses.replace(config.radar, gyro_prior=False)
     config.kalman = dataclasses.replace(
-        config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, radar_mean_velocity=False,
+        config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, stationary_rollback=False, radar_mean_velocity=False,
         integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
     )
 
@@ -58,7 +60,8 @@ STEPS: tuple[tuple[str, Change], ...] = (
     ("+ radar velocity as the pair mean", _set("kalman", radar_mean_velocity=True)),
     ("+ trapezoid integration", _set("kalman", integration="trapezoid")),
     ("+ measured radar noise", _set("kalman", radar_noise=MEASURED_RADAR_NOISE)),
-    (f"+ a stop counts after 1.5 s (= {DEFAULT_PRESET})", _set("kalman", stationary_hold_after_s=1.5)),
+    ("+ a stop counts after 1.5 s", _set("kalman", stationary_hold_after_s=1.5)),
+    (f"+ the stop's end rolled back (= {DEFAULT_PRESET})", _set("kalman", stationary_rollback=True)),
 )
 
 

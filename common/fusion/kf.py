@@ -67,6 +67,13 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
   next that does not, or until the IMU itself sees the start, see
   :mod:`fdrio.fusion.stillness`), so the bias becomes the mean gyro of the
   whole stop rather than a few samples at the scan instants.
+* ``stationary_rollback``: the bias is saved at the end of every pair that
+  says "still" by ``stationary_speed`` itself; when the hold ends, the bias
+  goes back to the save one pair before the last (its cross-covariances
+  dropped), so the samples since the start of the last truly still pair
+  teach nothing. A car pulling away in a turn turns slowly for a few tenths
+  of a second before its radar speed crosses the exit threshold or its gyro
+  leaves the stop's spread, and the held zero rate read that turn as bias.
 * ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
   (``dvx/dt = ax + wz vy``, ``dvy/dt = ay - wz vx``); an accelerometer in a
   turn measures the centripetal acceleration, which the paper's model would
@@ -139,6 +146,8 @@ class FusionFilter:
         self._moved_at = float("-inf")
         #: start of the first pair of the current run of still radar pairs (None: moving)
         self._still_since: float | None = None
+        #: (bias, its variance) at the ends of the last two truly still pairs of the held stop
+        self._bias_saves: list[tuple[float, float]] = []
         self._q_terms = self._process_terms()
         self._identity = np.eye(self._kf.dim_x)
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
@@ -195,7 +204,7 @@ class FusionFilter:
         self._predict_to(t)
         gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
         if self._still_since is not None and self._config.stationary_hold and self._watch.moved(wz, ax, ay):
-            self._stationary = False  # the IMU saw the start before the radar could
+            self._end_hold()  # the IMU saw the start before the radar could
             self._still_since = None
             self._moved_at = float(t)
         if self._stationary:
@@ -224,7 +233,8 @@ class FusionFilter:
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
         # a pair that began before the IMU saw the vehicle start is not a stop
-        still = self._still_pair(float(np.hypot(vx, vy))) and t - pair_dt >= self._moved_at
+        speed = float(np.hypot(vx, vy))
+        still = self._still_pair(speed) and t - pair_dt >= self._moved_at
         if not still:
             self._still_since = None
         elif self._still_since is None:
@@ -236,9 +246,13 @@ class FusionFilter:
         if self._config.stationary_hold:
             if counts and not self._stationary and self._config.stationary_hold_after_s > 0:
                 self._learn_bias_from_stop()
+            if self._stationary and not counts:
+                self._end_hold()
             self._stationary = counts
         if counts:
             self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)
+            if self._config.stationary_hold and speed < self._config.stationary_speed:
+                self._save_bias()
 
     def _still_pair(self, speed: float) -> bool:
         """Whether a radar pair says "standing still": below ``stationary_speed``;
@@ -249,6 +263,25 @@ class FusionFilter:
         if self._still_since is not None and self._config.stationary_hold_after_s > 0:
             limit *= STOP_EXIT_FACTOR
         return speed < limit
+
+    def _save_bias(self) -> None:
+        """Keep the bias as it is at the end of a truly still pair (the last two)."""
+        if self._config.stationary_rollback and self._estimate_bias:
+            self._bias_saves = [*self._bias_saves[-1:], (float(self._kf.x[BIAS, 0]), float(self._kf.P[BIAS, BIAS]))]
+
+    def _end_hold(self) -> None:
+        """The held stop ends: with ``stationary_rollback``, the bias goes back to
+        the older of the last two saves (see the module docstring); its
+        cross-covariances are dropped, which keeps ``P`` positive semi-definite."""
+        self._stationary = False
+        if not self._bias_saves:
+            return
+        bias, variance = self._bias_saves[0]
+        self._bias_saves = []
+        self._kf.x[BIAS, 0] = bias
+        self._kf.P[BIAS, :] = 0.0
+        self._kf.P[:, BIAS] = 0.0
+        self._kf.P[BIAS, BIAS] = variance
 
     def _learn_bias_from_stop(self) -> None:
         """A stop has lasted long enough to count: its mean gyro reading so
