@@ -179,7 +179,7 @@ class KalmanConfig:
     #: holding its yaw rate at zero then teaches the bias that turn
     stationary_hold_after_s: float = 0.0
     #: with ``stationary_hold`` and ``estimate_gyro_bias``: when a held stop
-    #: ends, take back what the held updates taught the bias since the start
+    #: ends, take back what the held updates taught the bias since the end
     #: of the last pair that said "still" by ``stationary_speed`` itself (not
     #: by the exit hysteresis). Why: a car pulling away in a turn turns
     #: slowly before the radar or the IMU can tell it moves, and the held zero

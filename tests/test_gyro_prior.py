@@ -276,16 +276,16 @@ def test_one_noisy_radar_pair_does_not_cut_a_stop_in_two() -> None:
     assert not kf.stationary  # clearly moving ends it
 
 def _pull_away_in_a_turn(config: KalmanConfig, seed: int = 8) -> FusionFilter:
-    """A 5 s stop, then a car pulling away in a right turn: its yaw rate
-    ramps from 0 to -8 mrad/s over 0.5 s while the radar pairs read 0.04 and
-    0.09 m/s (still, then held by the exit hysteresis) and the gyro stays
+    """A 5 s stop, then a car pulling away in a right turn: a pair creeping
+    at 0.04 m/s (still), then one at 0.09 m/s (held by the exit hysteresis)
+    over which the yaw rate ramps from 0 to -8 mrad/s, the gyro staying
     within the stop's spread; the next pair reads 0.3 m/s."""
     rng = np.random.default_rng(seed)
     kf = _stop(config, 5.0, true_wz=0.0, seed=seed)
     speeds = (0.04, 0.09, 0.3)
     for k in range(1, 151):
         t = 5.0 + k * 0.005
-        true_wz = -0.008 * min(k / 100, 1.0)
+        true_wz = -0.008 * float(np.clip((k - 50) / 50, 0.0, 1.0))
         kf.process_imu(t, true_wz + 0.004 + 0.002 * rng.standard_normal(), 0.0, 0.0)
         if k % 50 == 0:
             kf.process_radar(t, speeds[k // 50 - 1], 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
@@ -294,8 +294,8 @@ def _pull_away_in_a_turn(config: KalmanConfig, seed: int = 8) -> FusionFilter:
 
 def test_pulling_away_in_a_turn_teaches_the_bias_nothing_with_the_rollback() -> None:
     """The held zero rate reads the slow start of the turn as bias; the
-    rollback takes the bias back to before the last still pair, so it stays
-    at the stop's mean gyro (4 mrad/s, to its noise)."""
+    rollback takes the bias back to the end of the last still pair, so it
+    stays at the stop's mean gyro (4 mrad/s, to its noise)."""
     held = _pull_away_in_a_turn(GATED)
     rolled = _pull_away_in_a_turn(dataclasses.replace(GATED, stationary_rollback=True))
     assert not held.stationary and not rolled.stationary

@@ -69,9 +69,8 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
   whole stop rather than a few samples at the scan instants.
 * ``stationary_rollback``: the bias is saved at the end of every pair that
   says "still" by ``stationary_speed`` itself; when the hold ends, the bias
-  goes back to the save one pair before the last (its cross-covariances
-  dropped), so the samples since the start of the last truly still pair
-  teach nothing. A car pulling away in a turn turns slowly for a few tenths
+  goes back to the last save (its cross-covariances dropped), so the samples
+  after the last truly still pair teach nothing. A car pulling away in a turn turns slowly for a few tenths
   of a second before its radar speed crosses the exit threshold or its gyro
   leaves the stop's spread, and the held zero rate read that turn as bias.
 * ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
@@ -146,8 +145,8 @@ class FusionFilter:
         self._moved_at = float("-inf")
         #: start of the first pair of the current run of still radar pairs (None: moving)
         self._still_since: float | None = None
-        #: (bias, its variance) at the ends of the last two truly still pairs of the held stop
-        self._bias_saves: list[tuple[float, float]] = []
+        #: (bias, its variance) at the end of the last truly still pair of the held stop
+        self._bias_save: tuple[float, float] | None = None
         self._q_terms = self._process_terms()
         self._identity = np.eye(self._kf.dim_x)
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
@@ -265,19 +264,19 @@ class FusionFilter:
         return speed < limit
 
     def _save_bias(self) -> None:
-        """Keep the bias as it is at the end of a truly still pair (the last two)."""
+        """Keep the bias as it is at the end of a truly still pair."""
         if self._config.stationary_rollback and self._estimate_bias:
-            self._bias_saves = [*self._bias_saves[-1:], (float(self._kf.x[BIAS, 0]), float(self._kf.P[BIAS, BIAS]))]
+            self._bias_save = (float(self._kf.x[BIAS, 0]), float(self._kf.P[BIAS, BIAS]))
 
     def _end_hold(self) -> None:
         """The held stop ends: with ``stationary_rollback``, the bias goes back to
-        the older of the last two saves (see the module docstring); its
-        cross-covariances are dropped, which keeps ``P`` positive semi-definite."""
+        the last save (see the module docstring); its cross-covariances are
+        dropped, which keeps ``P`` positive semi-definite."""
         self._stationary = False
-        if not self._bias_saves:
+        if self._bias_save is None:
             return
-        bias, variance = self._bias_saves[0]
-        self._bias_saves = []
+        bias, variance = self._bias_save
+        self._bias_save = None
         self._kf.x[BIAS, 0] = bias
         self._kf.P[BIAS, :] = 0.0
         self._kf.P[:, BIAS] = 0.0
