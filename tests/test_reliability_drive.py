@@ -27,6 +27,11 @@ from fdrio.supervise import command_line, descendants
 from reliability_helpers import StatusBoard, alive_pids, raw_messages, service_pids, wait_until
 
 VEHICLE = "drive"
+#: end-point error the kills may add beyond the counterfactual run with the same
+#: gaps, m: over six runs on 2026-12-21 the streamed run ended -0.17 to +0.24 m from
+#: it (the kills land at different scans each time; 0.1 m failed one CI run), on an
+#: end-point error of 7 to 9.5 m; a resume that lost the filter state or the pose costs metres
+RESUME_SLACK_M = 0.3
 
 
 @pytest.fixture(scope="module")
@@ -142,9 +147,11 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
         "streamed with kills": _end_error(t[-1], xy[-1, 0], xy[-1, 1], gt),
     }
     print(f"end-point errors (m): {errors}; fusion counts: {fusion_status}")
-    # the growth over the offline run is what the gaps' IMU-only drift explains
-    # (0.1 m: what resuming cannot restore, the filter's extra states and the first pair after the odometry restart)
-    assert errors["streamed with kills"] - errors["offline"] <= max(0.0, errors["offline with the stream's gaps"] - errors["offline"]) + 0.1
+    # the growth over the offline run is what the gaps' IMU-only drift explains, plus
+    # RESUME_SLACK_M: what resuming cannot restore (the filter's extra states: the bias
+    # variance and its cross-covariances, the stop tracking) and the first pair after
+    # the odometry restart; where the kills land depends on the machine's timing
+    assert errors["streamed with kills"] - errors["offline"] <= max(0.0, errors["offline with the stream's gaps"] - errors["offline"]) + RESUME_SLACK_M
 
 
 def test_live_mode_at_20x_real_time_counts_every_drop(drive: Path, config_path: Path, tmp_path: Path) -> None:
