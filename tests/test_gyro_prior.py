@@ -275,6 +275,7 @@ def test_one_noisy_radar_pair_does_not_cut_a_stop_in_two() -> None:
     kf.process_radar(5.25, 0.2, 0.0, 0.0, quality=1.0, yaw_measured=False, pair_dt=0.25)
     assert not kf.stationary  # clearly moving ends it
 
+
 def _pull_away_in_a_turn(config: KalmanConfig, seed: int = 8) -> FusionFilter:
     """A 5 s stop, then a car pulling away in a right turn: a pair creeping
     at 0.04 m/s (still), then one at 0.09 m/s (held by the exit hysteresis)

@@ -70,9 +70,10 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
 * ``stationary_rollback``: the bias is saved at the end of every pair that
   says "still" by ``stationary_speed`` itself; when the hold ends, the bias
   goes back to the last save (its cross-covariances dropped), so the samples
-  after the last truly still pair teach nothing. A car pulling away in a turn turns slowly for a few tenths
-  of a second before its radar speed crosses the exit threshold or its gyro
-  leaves the stop's spread, and the held zero rate read that turn as bias.
+  after the last truly still pair teach nothing. Why: a car pulling away in
+  a turn turns slowly for a few tenths of a second before its radar speed
+  crosses the exit threshold or its gyro leaves the stop's spread, and the
+  held zero rate read that turn as bias.
 * ``rotating_frame``: the body-frame velocity obeys ``dv/dt = a - w x v``
   (``dvx/dt = ax + wz vy``, ``dvy/dt = ay - wz vx``); an accelerometer in a
   turn measures the centripetal acceleration, which the paper's model would
