@@ -296,7 +296,13 @@ def is_final_eos(message: Message) -> bool:
 # --- codec -------------------------------------------------------------------
 
 
+#: the wire's own scalar types, passed through as they are (checked first: the hot path)
+_PLAIN = frozenset({float, int, str, bool, bytes})
+
+
 def _pack_value(value: Any) -> Any:
+    if type(value) in _PLAIN:
+        return value
     if isinstance(value, np.ndarray):
         array = np.ascontiguousarray(value)
         little = array.dtype.newbyteorder("<") if array.dtype.byteorder == ">" else array.dtype
@@ -315,14 +321,24 @@ def encode(message: Message) -> bytes:
     return msgpack.packb(payload, use_bin_type=True)
 
 
+@functools.lru_cache(maxsize=256)
+def _wire_dtype(text: str, dtype: np.dtype) -> tuple[np.dtype, bool]:
+    """The dtype a wire array names, and whether it is ``dtype`` in either
+    byte order; cached: parsing a dtype string costs more than the rest of a
+    small array's checks. Raises TypeError for what names no dtype (an
+    unhashable value too)."""
+    got = np.dtype(text)
+    return got, got.newbyteorder("=") == dtype.newbyteorder("=")
+
+
 def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int, finite: bool) -> NDArray[Any]:
     if not isinstance(raw, dict) or set(raw) != {"dtype", "shape", "data"}:
         raise MessageError(f"{schema}.{name}: expected an array map with dtype, shape and data")
     try:
-        got = np.dtype(raw["dtype"])
+        got, expected = _wire_dtype(raw["dtype"], dtype)
     except TypeError:
         raise MessageError(f"{schema}.{name}: unknown dtype {raw['dtype']!r}") from None
-    if got.newbyteorder("=") != dtype.newbyteorder("="):
+    if not expected:
         raise MessageError(f"{schema}.{name}: dtype {got} where {dtype} is expected")
     shape = raw["shape"]
     if not isinstance(shape, list) or len(shape) != ndim or not all(isinstance(s, int) and s >= 0 for s in shape):
@@ -338,6 +354,10 @@ def _unpack_array(schema: str, name: str, raw: Any, dtype: np.dtype, ndim: int, 
 
 
 def _check_scalar(schema: str, name: str, value: Any, kind: Any, finite: bool) -> Any:
+    if type(value) is kind:  # the hot path: a bool is never an int here, nor an int a float
+        if finite and kind is float and not math.isfinite(value):
+            raise MessageError(f"{schema}.{name}: {value!r} is not a finite number")
+        return value
     if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         if finite and not math.isfinite(value):
             raise MessageError(f"{schema}.{name}: {value!r} is not a finite number")

@@ -84,7 +84,6 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
 from ..config import KalmanConfig
@@ -117,6 +116,11 @@ class FusionFilter:
         self._config = config
         self._estimate_bias = config.estimate_gyro_bias
         dim_x = 6 if self._estimate_bias else 5
+        # Imported here, not at the top: ``filterpy.kalman`` imports scipy.stats
+        # (1.2 s of CPU), and most processes that import this module through
+        # fdrio.pipeline (the radar workers, the logger, the replay) never filter.
+        from filterpy.kalman import KalmanFilter
+
         self._kf = KalmanFilter(dim_x=dim_x, dim_z=3)
         self._kf.inv = small_inverse  # filterpy's hook; its default np.linalg.inv is 4x slower on these sizes
         std = list(config.initial_std)
