@@ -38,6 +38,7 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
     FDRIO_CACHE=/var/cache/fdrio \
+    NUMBA_CACHE_DIR=/var/cache/fdrio/numba \
     MPLCONFIGDIR=/tmp/matplotlib
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=build /dist/ /dist/
@@ -46,7 +47,9 @@ COPY deploy/zenoh/ /etc/fdrio/zenoh/
 RUN /opt/venv/bin/pip install --no-index --no-deps /dist/fdrio-*.whl \
  && rm -rf /dist \
  && mkdir -p /data /logs /var/cache/fdrio \
- && chmod 1777 /logs /var/cache/fdrio \
- && python3 -c "import cv2, pyfftw, zenoh, fdrio"
+ && python3 -c "import cv2, pyfftw, zenoh, fdrio" \
+ && python3 -c "from fdrio.datasets.png_fast import compile_decoder; compile_decoder()" \
+ && chmod -R a+rwX /var/cache/fdrio/numba \
+ && chmod 1777 /logs /var/cache/fdrio
 WORKDIR /logs
 CMD ["fdrio", "--help"]

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from . import png_fast
 from .base import DatasetError
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -41,7 +42,15 @@ def read_png_file(path: Path) -> bytes:
 
 def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
     """Decode the bytes of a single-channel 8-bit PNG (``path``: the file
-    they came from, for the error)."""
+    they came from, for the error): 8-bit grayscale with
+    :mod:`fdrio.datasets.png_fast` (the same pixels in half the time), any
+    other PNG with OpenCV, which then says what it is."""
+    try:
+        fast = png_fast.decode_gray8(data)
+    except png_fast.PngError as err:
+        raise DatasetError(f"{path}: corrupt PNG ({err})") from None
+    if fast is not None:
+        return fast
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise DatasetError(f"{path}: corrupt PNG (cannot be decoded)")
