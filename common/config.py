@@ -222,13 +222,24 @@ class StreamConfig:
     #: often (wall clock, seconds), so a power cut loses at most this much of
     #: the log; 0 = only when a chunk fills (1 MB or 1 s of sensor time)
     fsync_seconds: float = 2.0
-    #: MCAP chunk compression: "zstd", "lz4" or "none"
-    mcap_compression: str = "zstd"
+    #: MCAP chunk compression: "auto", "lz4", "zstd" or "none". "auto" is lz4 in
+    #: lossless mode, where the scans are logged as their PNGs and zstd's chunks
+    #: come out only 0.7 % smaller for 2.5 times lz4's CPU (about 2 ms of the
+    #: logger's per scan), and zstd in live mode, where the scans are decoded
+    #: sweeps that zstd packs into 40 % fewer bytes than lz4
+    mcap_compression: str = "auto"
     #: the logger writes the fused state and pose to the viewer channels (ROS 2
     #: /tf and /fdrio/odom, Foxglove /fdrio/pose and /fdrio/state) at every
     #: radar update and at most this often between (Hz of sensor time; 0 = at
     #: every IMU sample). The raw state and pose channels always hold every one
     view_hz: float = 20.0
+
+    @property
+    def log_compression(self) -> str:
+        """The compression the logger uses (``mcap_compression`` with "auto" resolved)."""
+        if self.mcap_compression != "auto":
+            return self.mcap_compression
+        return "lz4" if self.mode == "lossless" else "zstd"
 
 
 @dataclass
@@ -466,5 +477,7 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError("stream.peer_timeout_s and stream.fsync_seconds must be >= 0")
     if not config.stream.view_hz >= 0:
         raise ConfigError(f"stream.view_hz must be >= 0, got {config.stream.view_hz!r}")
-    if config.stream.mcap_compression not in ("zstd", "lz4", "none"):
-        raise ConfigError(f"stream.mcap_compression must be 'zstd', 'lz4' or 'none', got {config.stream.mcap_compression!r}")
+    if config.stream.mcap_compression not in ("auto", "zstd", "lz4", "none"):
+        raise ConfigError(
+            f"stream.mcap_compression must be 'auto', 'zstd', 'lz4' or 'none', got {config.stream.mcap_compression!r}"
+        )

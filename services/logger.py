@@ -255,7 +255,7 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     stop = stop_on_signals()
     # a restart never overwrites: the previous life's file is evidence
-    log = RunLogWriter(unused_path(args.out), compression=config.stream.mcap_compression)
+    log = RunLogWriter(unused_path(args.out), compression=config.stream.log_compression)
     vehicle = args.vehicle or config.stream.vehicle
     log.metadata("fdrio.run", {"vehicle": vehicle, "version": __version__, "config": json.dumps(config.to_dict())})
     recorder = LogRecorder(

@@ -211,3 +211,17 @@ def test_every_field_round_trips_through_the_resolved_file(tmp_path: Path, secti
     assert back == value and type(back) is type(value)
     if isinstance(value, tuple):
         assert [type(v) for v in back] == [type(v) for v in value]
+
+
+@pytest.mark.parametrize(
+    "mode, compression, used",
+    [("lossless", "auto", "lz4"), ("live", "auto", "zstd"), ("live", "lz4", "lz4"), ("lossless", "none", "none")],
+)
+def test_the_logs_compression_follows_the_mode_unless_named(mode: str, compression: str, used: str) -> None:
+    config = config_from_dict({"stream": {"mode": mode, "mcap_compression": compression}})
+    assert config.stream.log_compression == used
+
+
+def test_an_unknown_compression_is_refused_naming_the_choices() -> None:
+    with pytest.raises(ConfigError, match="'auto', 'zstd', 'lz4' or 'none'"):
+        config_from_dict({"stream": {"mcap_compression": "gzip"}})
