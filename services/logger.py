@@ -37,6 +37,7 @@ from fdrio import __version__
 from fdrio.bus import Bus, Inbox, LatestValues, ServiceStats, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
+from fdrio.datasets.png_fast import compile_decoder
 from fdrio.mcaplog import FILTER_STATE_FIELDS, RunLogWriter, unused_path
 from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, State, Status, decode, is_final_eos
 from fdrio.pipeline.scan_messages import radar_scan_of
@@ -274,6 +275,8 @@ def run(args: argparse.Namespace) -> int:
             bounds = {keys.scan: LIVE_SCANS_QUEUED, **dict.fromkeys((keys.imu, keys.state, keys.pose, keys.odom_radar), LIVE_MESSAGES_QUEUED)}
             inbox = bus.inbox(keys.all, bounds=bounds if live else None)
             recorder.memory = bus.serve_latest(keys.all, subscribe=False)  # what a restarted service recalls
+            if recorder.preview_every:
+                compile_decoder()  # now, not at the first preview (about 1 s, while messages queue)
             bus.announce()
             bus.start_status()
             bus.stats.state = "running"

@@ -33,6 +33,7 @@ from pathlib import Path
 from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
+from fdrio.datasets.png_fast import compile_decoder
 from fdrio.datasets.registry import open_sequence
 from fdrio.messages import Eos, Imu, Init, MessageError, Scan, Status, decode, encode
 from fdrio.pipeline import ImuEvent, ScanEvent, cart_resolution, initial_pose, sensor_events
@@ -216,6 +217,8 @@ def run(
             credit.acknowledge("radar_odometry", answered)
             scan_pub.sent, imu_pub.sent = last_scan + 1, last_imu + 1  # the run's totals go on
             bus.stats.add("resumed")
+        if stream.mode == "live":
+            compile_decoder()  # now, not in the first scan's latency (about 1 s: numba's import and loop)
         bus.announce()
         bus.start_status()
         bus.wait_for(wait_for, ready_timeout, stop)

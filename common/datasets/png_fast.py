@@ -98,10 +98,14 @@ def compile_decoder() -> Callable[..., int]:
     import numba
 
     try:
-        return numba.njit(cache=True, nogil=True)(_unfilter_rows)
+        kernel = numba.njit(cache=True, nogil=True)(_unfilter_rows)
     except RuntimeError as err:  # numba: "cannot cache function ...: no locator available"
         warnings.warn(f"PNG decoder compiled without a cache ({err})", RuntimeWarning, stacklevel=2)
-        return numba.njit(nogil=True)(_unfilter_rows)
+        kernel = numba.njit(nogil=True)(_unfilter_rows)
+    # numba compiles (or loads) at the first call, for its argument types: make
+    # it here, with the types of every decode (a read-only buffer view, ints)
+    kernel(np.frombuffer(bytes(2), np.uint8), 1, 1, np.empty(1, np.uint8))
+    return kernel
 
 
 def _chunks(data: bytes) -> list[tuple[bytes, Any]]:

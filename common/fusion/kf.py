@@ -106,6 +106,17 @@ def _selector(rows: tuple[int, ...], dim_x: int) -> FloatArray:
     return h
 
 
+def kalman_filter_class() -> type:
+    """filterpy's ``KalmanFilter``, imported at the first call, not with this
+    module: ``filterpy.kalman`` imports scipy.stats (1.2 s of CPU), and most
+    processes that import this module through fdrio.pipeline (the radar
+    workers, the logger, the replay) never filter. The fusion service calls
+    it at start, so the import does not land in the first event's latency."""
+    from filterpy.kalman import KalmanFilter
+
+    return KalmanFilter
+
+
 class FusionFilter:
     """Linear KF, x = [vx, vy, wz, ax, ay] (plus the gyro bias when
     ``estimate_gyro_bias``), one update per measurement of either sensor,
@@ -116,12 +127,7 @@ class FusionFilter:
         self._config = config
         self._estimate_bias = config.estimate_gyro_bias
         dim_x = 6 if self._estimate_bias else 5
-        # Imported here, not at the top: ``filterpy.kalman`` imports scipy.stats
-        # (1.2 s of CPU), and most processes that import this module through
-        # fdrio.pipeline (the radar workers, the logger, the replay) never filter.
-        from filterpy.kalman import KalmanFilter
-
-        self._kf = KalmanFilter(dim_x=dim_x, dim_z=3)
+        self._kf = kalman_filter_class()(dim_x=dim_x, dim_z=3)
         self._kf.inv = small_inverse  # filterpy's hook; its default np.linalg.inv is 4x slower on these sizes
         std = list(config.initial_std)
         self._kf.x = np.zeros((dim_x, 1))
