@@ -16,9 +16,6 @@ from fdrio.datasets import png_fast
 from fdrio.datasets.base import DatasetError
 from fdrio.datasets.png import decode_gray_png, encode_gray_png
 
-SHARED_OXFORD = Path(__file__).resolve().parents[2] / "shared" / "data" / "oxford-tiny"
-
-
 def _predict(kind: int, left: np.ndarray, up: np.ndarray, upleft: np.ndarray) -> np.ndarray:
     """The PNG filter's prediction (specification section 9), vectorized: the
     encoder's side, written independently of the decoder's loop."""
@@ -102,10 +99,9 @@ def test_a_simulated_scan_decodes_as_opencv_does(tmp_path: Path) -> None:
     assert np.array_equal(png_fast.decode_gray8(data), _cv2(data))
 
 
-def test_real_oxford_scans_decode_as_opencv_does() -> None:
-    files = sorted(SHARED_OXFORD.rglob("*.png"))
-    if not files:
-        pytest.skip(f"no real Oxford scans under {SHARED_OXFORD} (the shared data folder is absent)")
+def test_real_oxford_scans_decode_as_opencv_does(oxford_tiny: Path) -> None:
+    files = sorted(oxford_tiny.rglob("*.png"))
+    assert files, f"no PNG under {oxford_tiny}"
     for path in files:
         data = path.read_bytes()
         assert np.array_equal(png_fast.decode_gray8(data), _cv2(data)), path
