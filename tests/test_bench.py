@@ -49,7 +49,11 @@ def test_bench_prints_every_table_and_writes_json(tmp_path: Path, capsys, oxford
     # paper, and the default preset without an IMU and with the gyro's turn
     assert all(len(cells) == 9 and all_numbers(cells) for cells in radar.values())
     loading = table_rows(text, "Loading, ms per scan")
-    assert {"PNG decode, Boreas (simulated scan)", "PNG decode, Oxford (real scan)"} <= set(loading)
+    assert set(loading) == {
+        "PNG decode, Boreas (simulated scan)", "the same file, OpenCV's decode (Boreas)",
+        "PNG decode, Oxford (real scan)", "the same file, OpenCV's decode (Oxford)",
+    }
+    assert all(all_numbers(cells) for cells in loading.values())
     kf = table_rows(text, "Kalman filter, ms per call")
     assert set(kf) == {"per IMU sample", "per radar update"}
     end_to_end = table_rows(text, f"End to end (run_offline, {oxford_tiny})")
