@@ -148,3 +148,25 @@ def test_damaged_files_raise_an_error_naming_file_and_problem(image: np.ndarray,
             png_fast.decode_gray8(data)
         with pytest.raises(DatasetError, match=r"scan\.png: corrupt PNG"):
             decode_gray_png(data, tmp_path / "scan.png")
+
+
+def test_without_a_writable_cache_the_loop_compiles_in_memory_with_a_warning(
+    image: np.ndarray, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import numba  # png_fast imports it only when it compiles
+
+    real_njit = numba.njit
+
+    def njit_without_locator(*args, cache: bool = False, **kwargs):
+        if cache:  # what numba raises where no cache folder can be written
+            raise RuntimeError("cannot cache function '_unfilter_rows': no locator available for file 'png_fast.py'")
+        return real_njit(*args, **kwargs)
+
+    monkeypatch.setattr(numba, "njit", njit_without_locator)
+    png_fast.compile_decoder.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="compiled without a cache"):
+            png_fast.compile_decoder()
+        assert np.array_equal(png_fast.decode_gray8(_png(image, [4] * image.shape[0])), image)
+    finally:
+        png_fast.compile_decoder.cache_clear()  # later tests get the cached loop again
