@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -46,7 +47,8 @@ def test_compare_tables_every_method_with_finite_figures(compared: Path, short_d
         assert metrics["n_segments"] > 0, name
         assert row["scans"] == n_scans, name
         assert _finite(row["scans_per_second"], row["registration_scans_per_second"], row["cpu_scans_per_second"]), name
-        assert 0 < row["registration_s"] < row["wall_s"], name
+        # summed over the processes registering at once (FD-RIO's workers), hence the bound
+        assert 0 < row["registration_s"] < row["wall_s"] * (os.cpu_count() or 1), name
     # the baseline found its standstill in the radar; dead reckoning calibrated on it
     assert rows[gyro_radar.NAME]["notes"]["standstill_source"] == "radar"
     assert rows[dead_reckoning.NAME]["notes"]["standstill_s"] == rows[gyro_radar.NAME]["notes"]["standstill_s"]

@@ -22,6 +22,8 @@ class MethodResult:
     the per-pair (or per-frame) work done after a scan is loaded and
     pre-processed in the loading workers: FD-RIO's pair registration and
     filter, the baseline's turn and correlation, KISS-ICP's ``register_frame``.
+    It is summed over the processes that do that work at once (FD-RIO
+    registers its pairs in its workers), so it can exceed ``wall_s``.
     """
 
     name: str

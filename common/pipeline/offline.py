@@ -50,7 +50,9 @@ def initial_pose(gt: PoseSeries | None, t0: float) -> tuple[float, float, float]
 
 @dataclass
 class StageTimes:
-    """Seconds spent per stage, summed over the run (for the runtime table)."""
+    """Seconds spent per stage, summed over the run (for the runtime table);
+    the stages the workers run (loading, registration) are summed over them,
+    so with several workers they can add up to more than ``wall``."""
 
     load_and_prepare: float = 0.0
     register: float = 0.0
