@@ -183,18 +183,13 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
     return out
 
 
-def _opencv_decode(path: Path) -> None:
-    import cv2
-
-    cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)
-
-
 def bench_loading(repeats: int) -> list[Timing]:
     """PNG decode into a :class:`RadarScan`: a Boreas-layout file (written from
     a simulated scan, so it compresses as real data does) and, when the shared
     data is there, a real Oxford file; beside each, OpenCV's decode of the same
     file, which :mod:`fdrio.datasets.png_fast` replaces (its gain on this machine)."""
     from .datasets.boreas import BoreasReader, BoreasWriter
+    from .datasets.png import decode_with_opencv
     from .sim.realism import simulated_scan
 
     out = []
@@ -202,7 +197,7 @@ def bench_loading(repeats: int) -> list[Timing]:
         path = BoreasWriter(tmp).write_scan(simulated_scan(None))
         reader = BoreasReader(Path(tmp))
         out.append(Timing("loading", "-", "PNG decode, Boreas (simulated scan)", *_timed(lambda: reader.read_scan(path), repeats)))
-        out.append(Timing("loading", "-", "the same file, OpenCV's decode (Boreas)", *_timed(lambda: _opencv_decode(path), repeats)))
+        out.append(Timing("loading", "-", "the same file, OpenCV's decode (Boreas)", *_timed(lambda: decode_with_opencv(path.read_bytes()), repeats)))
     folder = oxford_folder()
     if folder is not None:
         from .datasets.oxford import OxfordReader
@@ -210,7 +205,7 @@ def bench_loading(repeats: int) -> list[Timing]:
         oxford = OxfordReader(folder)
         first = oxford.scan_paths()[0]
         out.append(Timing("loading", "-", "PNG decode, Oxford (real scan)", *_timed(lambda: oxford.read_scan(first), repeats)))
-        out.append(Timing("loading", "-", "the same file, OpenCV's decode (Oxford)", *_timed(lambda: _opencv_decode(first), repeats)))
+        out.append(Timing("loading", "-", "the same file, OpenCV's decode (Oxford)", *_timed(lambda: decode_with_opencv(first.read_bytes()), repeats)))
     return out
 
 

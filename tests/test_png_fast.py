@@ -4,6 +4,7 @@ damaged bytes into an error that names the file and the problem."""
 
 from __future__ import annotations
 
+import re
 import struct
 import zlib
 from pathlib import Path
@@ -14,7 +15,8 @@ import pytest
 
 from fdrio.datasets import png_fast
 from fdrio.datasets.base import DatasetError
-from fdrio.datasets.png import decode_gray_png, encode_gray_png
+from fdrio.datasets.png import decode_gray_png, decode_with_opencv, encode_gray_png
+
 
 def _predict(kind: int, left: np.ndarray, up: np.ndarray, upleft: np.ndarray) -> np.ndarray:
     """The PNG filter's prediction (specification section 9), vectorized: the
@@ -55,8 +57,9 @@ def _png(image: np.ndarray, filters: list[int], idat_parts: int = 1) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + header + idats + _chunk(b"IEND", b"")
 
 
-def _cv2(data: bytes) -> np.ndarray:
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+def _inflated(data: bytes) -> bytes:
+    """The file's image data, inflated (filter bytes and rows)."""
+    return zlib.decompress(b"".join(body for kind, body in png_fast._chunks(data) if kind == b"IDAT"))
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +72,7 @@ def image() -> np.ndarray:
 @pytest.mark.parametrize("kind", [0, 1, 2, 3, 4])
 def test_every_filter_type_gives_the_image_back(image: np.ndarray, kind: int) -> None:
     data = _png(image, [kind] * image.shape[0])
-    assert np.array_equal(_cv2(data), image)  # the hand-made file is a valid PNG
+    assert np.array_equal(decode_with_opencv(data), image)  # the hand-made file is a valid PNG
     assert np.array_equal(png_fast.decode_gray8(data), image)
 
 
@@ -84,8 +87,7 @@ def test_the_loop_itself_matches_without_compiling(image: np.ndarray) -> None:
     (on int64 arrays: compiled, numba widens each uint8 byte it reads to int64)."""
     small = image[:6, :9]
     data = _png(small, [0, 1, 2, 3, 4, 3])
-    raw = np.frombuffer(zlib.decompress(b"".join(
-        body for kind, body in png_fast._chunks(data) if kind == b"IDAT")), np.uint8).astype(np.int64)
+    raw = np.frombuffer(_inflated(data), np.uint8).astype(np.int64)
     out = np.empty(small.size, np.int64)
     assert png_fast._unfilter_rows(raw, *small.shape, out) == -1
     assert np.array_equal(out.reshape(small.shape), small)
@@ -96,7 +98,7 @@ def test_a_simulated_scan_decodes_as_opencv_does(tmp_path: Path) -> None:
     scan = np.clip(rng.gamma(1.5, 20, (400, 3371)), 0, 255).astype(np.uint8)  # cv2 picks its filters per row
     data = encode_gray_png(scan)
     assert np.array_equal(decode_gray_png(data, tmp_path / "s.png"), scan)
-    assert np.array_equal(png_fast.decode_gray8(data), _cv2(data))
+    assert np.array_equal(png_fast.decode_gray8(data), decode_with_opencv(data))
 
 
 def test_real_oxford_scans_decode_as_opencv_does(oxford_tiny: Path) -> None:
@@ -104,7 +106,7 @@ def test_real_oxford_scans_decode_as_opencv_does(oxford_tiny: Path) -> None:
     assert files, f"no PNG under {oxford_tiny}"
     for path in files:
         data = path.read_bytes()
-        assert np.array_equal(png_fast.decode_gray8(data), _cv2(data)), path
+        assert np.array_equal(png_fast.decode_gray8(data), decode_with_opencv(data)), path
 
 
 def test_other_png_kinds_are_left_to_opencv(tmp_path: Path) -> None:
@@ -121,7 +123,7 @@ def test_other_png_kinds_are_left_to_opencv(tmp_path: Path) -> None:
 
 def _with_filter_byte(data: bytes, value: int) -> bytes:
     """The file with its first row's filter byte replaced (and a valid CRC)."""
-    body = bytearray(zlib.decompress(b"".join(b for k, b in png_fast._chunks(data) if k == b"IDAT")))
+    body = bytearray(_inflated(data))
     body[0] = value
     head = data[: data.index(b"IDAT") - 4]
     return head + _chunk(b"IDAT", zlib.compress(bytes(body))) + _chunk(b"IEND", b"")
@@ -144,7 +146,7 @@ def _damaged(image: np.ndarray) -> list[tuple[bytes, str]]:
 
 def test_damaged_files_raise_an_error_naming_file_and_problem(image: np.ndarray, tmp_path: Path) -> None:
     for data, reason in _damaged(image):
-        with pytest.raises(png_fast.PngError, match=reason.replace("(", r"\(").replace(")", r"\)")):
+        with pytest.raises(png_fast.PngError, match=re.escape(reason)):
             png_fast.decode_gray8(data)
         with pytest.raises(DatasetError, match=r"scan\.png: corrupt PNG"):
             decode_gray_png(data, tmp_path / "scan.png")

@@ -10,6 +10,7 @@ same seed.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -18,7 +19,6 @@ from numpy.typing import NDArray
 from . import png_fast
 from .base import DatasetError
 
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_END = b"IEND\xaeB`\x82"
 _COMPRESSION = 3
 
@@ -33,7 +33,7 @@ def read_png_file(path: Path) -> bytes:
         raise DatasetError(f"{path}: file not found") from None
     except OSError as err:
         raise DatasetError(f"{path}: cannot read ({err.strerror})") from None
-    if not data.startswith(_PNG_SIGNATURE):
+    if not data.startswith(png_fast.SIGNATURE):
         raise DatasetError(f"{path}: not a PNG file")
     if _PNG_END not in data[-64:]:
         raise DatasetError(f"{path}: truncated PNG (no end chunk; {len(data)} bytes)")
@@ -51,12 +51,19 @@ def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
         raise DatasetError(f"{path}: corrupt PNG ({err})") from None
     if fast is not None:
         return fast
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    image = decode_with_opencv(data)
     if image is None:
         raise DatasetError(f"{path}: corrupt PNG (cannot be decoded)")
     if image.ndim != 2 or image.dtype != np.uint8:
         raise DatasetError(f"{path}: expected an 8-bit grayscale PNG, got shape {image.shape} {image.dtype}")
     return image
+
+
+def decode_with_opencv(data: bytes) -> NDArray[Any] | None:
+    """OpenCV's decode of any PNG, as stored (None where it cannot): the
+    decoder for what :mod:`fdrio.datasets.png_fast` leaves, and its yardstick
+    in ``fdrio bench``."""
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
 def read_gray_png(path: Path) -> NDArray[np.uint8]:

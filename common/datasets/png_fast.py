@@ -24,7 +24,8 @@ import numpy as np
 from isal import isal_zlib
 from numpy.typing import NDArray
 
-_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: the eight bytes every PNG file starts with
+SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _CHUNK_HEAD = struct.Struct(">I4s")
 _IHDR = struct.Struct(">IIBBBBB")
 #: IHDR's colour type of a grayscale image without alpha
@@ -110,11 +111,11 @@ def compile_decoder() -> Callable[..., int]:
 
 def _chunks(data: bytes) -> list[tuple[bytes, Any]]:
     """(type, body as a memoryview) of every chunk up to IEND, CRCs checked."""
-    if not data.startswith(_SIGNATURE):
+    if not data.startswith(SIGNATURE):
         raise PngError("not a PNG (no signature)")
     view = memoryview(data)
     chunks = []
-    pos = len(_SIGNATURE)
+    pos = len(SIGNATURE)
     while True:
         if pos + 12 > len(data):
             raise PngError(f"truncated at byte {pos} (no IEND chunk)")
