@@ -49,6 +49,7 @@ RUN /opt/venv/bin/pip install --no-index --no-deps /dist/fdrio-*.whl \
  && mkdir -p /data /logs /var/cache/fdrio \
  && python3 -c "import cv2, pyfftw, zenoh, fdrio" \
  && python3 -c "from fdrio.datasets.png_fast import compile_decoder; compile_decoder()" \
+ && python3 -c "from fdrio.fusion.kf import warm_up; warm_up()" \
  && chmod -R a+rwX /var/cache/fdrio/numba \
  && chmod 1777 /logs /var/cache/fdrio
 WORKDIR /logs

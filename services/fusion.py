@@ -29,7 +29,7 @@ import numpy as np
 
 from fdrio.bus import Bus, BusSettings, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.fusion.kf import FusionFilter, kalman_filter_class
+from fdrio.fusion.kf import FusionFilter, warm_up
 from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, Status, decode
 from fdrio.pipeline import FusedState, Fusion, ImuEvent
 from fdrio.pipeline.gaps import Gap, SequenceGaps
@@ -201,7 +201,7 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
     """Fuse until both upstream services ended their streams, or a signal."""
     stop = stop or stop_on_signals()
     stream = config.stream
-    kalman_filter_class()  # filterpy's import now, not in the first event's latency
+    warm_up()  # filterpy's import and the compiled step now, not in the first event's latency
     bus = Bus(settings, stream.vehicle, "fusion", stream.mode)
     try:
         inbox = bus.inbox(bus.keys.init, bus.keys.imu, bus.keys.odom_radar, bus.keys.eos)

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import functools
 import struct
-import warnings
 from typing import Any, Callable
 
 import numpy as np
 from isal import isal_zlib
 from numpy.typing import NDArray
+
+from ..compiled import compile_cached
 
 #: the eight bytes every PNG file starts with
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -90,23 +91,12 @@ def _unfilter_rows(raw: NDArray[np.uint8], height: int, width: int, out: NDArray
 
 @functools.cache
 def compile_decoder() -> Callable[..., int]:
-    """:func:`_unfilter_rows` compiled, at the first decode (or when an image
-    build calls it, to ship the compiled loop in its cache): importing numba
-    and loading the loop cost a process about 1 s, which one that never
-    decodes a scan (the fusion, the replay in lossless mode) should not pay.
-    ``cache``: compiled once per installation (or ``NUMBA_CACHE_DIR``), not in
-    every process; where no cache folder is writable it compiles in memory."""
-    import numba
-
-    try:
-        kernel = numba.njit(cache=True, nogil=True)(_unfilter_rows)
-    except RuntimeError as err:  # numba: "cannot cache function ...: no locator available"
-        warnings.warn(f"PNG decoder compiled without a cache ({err})", RuntimeWarning, stacklevel=2)
-        kernel = numba.njit(nogil=True)(_unfilter_rows)
-    # numba compiles (or loads) at the first call, for its argument types: make
-    # it here, with the types of every decode (a read-only buffer view, ints)
-    kernel(np.frombuffer(bytes(2), np.uint8), 1, 1, np.empty(1, np.uint8))
-    return kernel
+    """:func:`_unfilter_rows` compiled (:func:`fdrio.compiled.compile_cached`),
+    at the first decode or when an image build calls it, to ship the
+    compiled loop in its cache: a process that never decodes a scan (the
+    fusion, the replay in lossless mode) does not pay numba's import."""
+    # the warm-up has the types of every decode: a read-only buffer view, ints
+    return compile_cached(_unfilter_rows, "PNG decoder", np.frombuffer(bytes(2), np.uint8), 1, 1, np.empty(1, np.uint8))
 
 
 def _chunks(data: bytes) -> list[tuple[bytes, Any]]:

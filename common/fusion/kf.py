@@ -83,6 +83,8 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -110,11 +112,25 @@ def kalman_filter_class() -> type:
     """filterpy's ``KalmanFilter``, imported at the first call, not with this
     module: ``filterpy.kalman`` imports scipy.stats (1.2 s of CPU), and most
     processes that import this module through fdrio.pipeline (the radar
-    workers, the logger, the replay) never filter. The fusion service calls
-    it at start, so the import does not land in the first event's latency."""
+    workers, the logger, the replay) never filter."""
     from filterpy.kalman import KalmanFilter
 
     return KalmanFilter
+
+
+def imu_step() -> Callable[..., tuple[FloatArray, FloatArray]]:
+    """The compiled IMU-rate step (:mod:`fdrio.fusion.kalman_step`), imported
+    at the first call for the same reason: it imports numba."""
+    from .kalman_step import compile_step
+
+    return compile_step()
+
+
+def warm_up() -> None:
+    """Import filterpy and load the compiled step now: the fusion service
+    calls this at start, so neither lands in the first event's latency."""
+    kalman_filter_class()
+    imu_step()
 
 
 class FusionFilter:
@@ -162,12 +178,20 @@ class FusionFilter:
         self._identity = np.eye(self._kf.dim_x)
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
+        self._imu_step = imu_step()
 
     # -- public API -----------------------------------------------------
     @property
     def state(self) -> FloatArray:
         """[vx, vy, wz, ax, ay], the posterior at :attr:`time`."""
         return self._kf.x[:5, 0].copy()
+
+    @property
+    def velocity(self) -> tuple[float, float, float]:
+        """(vx, vy, wz) of :attr:`state` as floats: what the integrator needs
+        at every event, without an array copy."""
+        vx, vy, wz = self._kf.x[:3, 0].tolist()
+        return vx, vy, wz
 
     @property
     def covariance(self) -> FloatArray:
@@ -210,17 +234,29 @@ class FusionFilter:
         """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame);
         while the vehicle stands still (``stationary_hold``) the zero yaw rate
         is measured with it, until the radar or the IMU itself
-        (:class:`~fdrio.fusion.stillness.StillnessWatch`) sees it move."""
-        self._predict_to(t)
-        gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
+        (:class:`~fdrio.fusion.stillness.StillnessWatch`) sees it move.
+
+        The IMU's own test for a start comes first, so a hold that ends here
+        rolls the bias back before the predict (the saved bias variance then
+        grows by this sample's random walk, as the predict's does); the
+        predict and the update are then one compiled call
+        (:mod:`fdrio.fusion.kalman_step`)."""
+        dt = self._elapsed(t)
         if self._still_since is not None and self._config.stationary_hold and self._watch.moved(wz, ax, ay):
             self._end_hold()  # the IMU saw the start before the radar could
             self._still_since = None
             self._moved_at = float(t)
+        gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
         if self._stationary:
-            self._kf.update(np.array([[gyro], [ax], [ay], [0.0]]), R=self._r_imu_still, H=self._h_imu_still)
+            z, h, r = np.array([[gyro], [ax], [ay], [0.0]]), self._h_imu_still, self._r_imu_still
         else:
-            self._kf.update(np.array([[gyro], [ax], [ay]]), R=self._r_imu, H=self._h_imu)
+            z, h, r = np.array([[gyro], [ax], [ay]]), self._h_imu, self._r_imu
+        if dt > 0.0:
+            self._kf.x, self._kf.P = self._imu_step(
+                self._kf.x, self._kf.P, self.transition(dt), self.process_covariance(dt), z, h, r
+            )
+        else:
+            self._kf.update(z, R=r, H=h)
 
     def process_radar(
         self, t: float, vx: float, vy: float, wz: float, quality: float, *, yaw_measured: bool = True, pair_dt: float = 0.0
@@ -351,19 +387,25 @@ class FusionFilter:
             q1[BIAS, BIAS] = self._config.gyro_bias_noise
         return q1, q2, q3
 
-    def _predict_to(self, t: float) -> None:
+    def _elapsed(self, t: float) -> float:
+        """Seconds from the filter time to a measurement at ``t`` (0 for the
+        first one, which only sets the clock), and the clock moved to ``t``."""
         if self._time is None:
             self._time = float(t)
-            return
+            return 0.0
         dt = float(t) - self._time
         if dt < 0.0:
             raise ValueError(
                 f"measurement at t={t:.6f} s is older than the filter time {self._time:.6f} s: "
                 "feed measurements in time order"
             )
+        self._time = float(t)
+        return dt
+
+    def _predict_to(self, t: float) -> None:
+        dt = self._elapsed(t)
         if dt > 0.0:
             self._kf.predict(F=self.transition(dt), Q=self.process_covariance(dt))
-            self._time = float(t)
 
     def _radar_noise(self, quality: float) -> FloatArray:
         if not self._config.adaptive_radar_noise:

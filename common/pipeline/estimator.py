@@ -88,23 +88,25 @@ class Fusion:
 
     def _state(self) -> NDArray[np.float64]:
         if self._filter is not None:
-            return np.array(self._filter.state, dtype=np.float64)
+            return self._filter.state
         return np.concatenate([self._velocity, np.zeros(2)])
 
-    def _advance(self, t: float, before: NDArray[np.float64], after: NDArray[np.float64]) -> Pose:
+    def _advance(self, t: float, before: Pose, after: Pose) -> Pose:
         """Integrate from the last event to ``t`` with the velocities after the
         previous event (``before``) and after this one (``after``)."""
         if self._config.integration == "trapezoid":
-            return self._integrator.advance(t, *(0.5 * (float(b) + float(a)) for b, a in zip(before, after)))
-        return self._integrator.advance(t, *map(float, before))
+            return self._integrator.advance(
+                t, 0.5 * (before[0] + after[0]), 0.5 * (before[1] + after[1]), 0.5 * (before[2] + after[2])
+            )
+        return self._integrator.advance(t, *before)
 
     def on_imu(self, event: ImuEvent) -> FusedState | None:
         """Apply one IMU sample; ``None`` when the IMU is not fused."""
         if self._filter is None or not self._config.use_imu:
             return None
-        before = self._filter.state[:3]
+        before = self._filter.velocity
         self._filter.process_imu(event.t, event.wz, event.ax, event.ay)
-        pose = self._advance(event.t, before, self._filter.state[:3])
+        pose = self._advance(event.t, before, self._filter.velocity)
         self._imu_since_radar = True
         self._forget()
         return FusedState(event.t, self._state(), pose, "imu")
@@ -118,13 +120,13 @@ class Fusion:
                 self._velocity = np.array([measurement.vx, measurement.vy, measurement.wz])
             pose = self._integrator.advance(t, *map(float, self._velocity))
         else:
-            before = self._filter.state[:3]
+            before = self._filter.velocity
             if usable and self._config.use_radar:
                 self._filter.process_radar(
                     t, measurement.vx, measurement.vy, measurement.wz, measurement.quality,
                     yaw_measured=measurement.yaw_measured, pair_dt=measurement.t - measurement.t_prev,
                 )
-            after = self._filter.state[:3]
+            after = self._filter.velocity
             # no IMU sample since the last scan: the interval is the one the
             # radar just measured, so its posterior velocity covers it
             pose = self._advance(t, after if usable and not self._imu_since_radar else before, after)

@@ -1,0 +1,98 @@
+"""The Kalman filter's IMU-rate step (predict, then update), compiled.
+
+Why: the filter takes an IMU sample 200 times a second, 50 times per radar
+scan. filterpy's ``predict`` and ``update`` spend 60 to 85 us a call pair on
+these 6 x 6 matrices in Python overhead (argument checks, a ``deepcopy`` of
+``z``, copies of the prior and posterior), a sixth of the default's whole CPU
+per scan. This module runs the same equations, in the same order, as
+filterpy's ``KalmanFilter.predict`` (``x = F x``, ``P = F P F^T + Q``) and
+``update`` (``K = P H^T S^-1``, Joseph form ``P = (I - K H) P (I - K H)^T +
+K R K^T``) in one compiled call of a few microseconds. The products are
+plain loops: on matrices this small numba's BLAS and LAPACK calls cost more
+in their set-up than in their arithmetic. filterpy still holds the state and
+does every other update (radar pairs, stops, the bias from a stop); a test
+pins this step to filterpy's on random systems.
+
+Imported only where a filter is built: it imports numba (about 0.5 s of CPU).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable
+
+import numpy as np
+from numba.extending import register_jitable
+from numpy.typing import NDArray
+
+from ..compiled import compile_cached
+
+FloatArray = NDArray[np.float64]
+
+
+@register_jitable
+def _product(a: FloatArray, b: FloatArray, b_transposed: bool) -> FloatArray:
+    """``a @ b``, or ``a @ b.T`` when ``b_transposed``."""
+    rows, inner = a.shape
+    cols = b.shape[0] if b_transposed else b.shape[1]
+    out = np.zeros((rows, cols))
+    for i in range(rows):
+        for j in range(cols):
+            total = 0.0
+            for k in range(inner):
+                total += a[i, k] * (b[j, k] if b_transposed else b[k, j])
+            out[i, j] = total
+    return out
+
+
+@register_jitable
+def _inverse(m: FloatArray) -> FloatArray:
+    """Inverse by Gauss-Jordan elimination with partial pivoting (the
+    innovation covariance: at most 4 x 4)."""
+    n = m.shape[0]
+    a = m.copy()
+    out = np.eye(n)
+    for col in range(n):
+        pivot = col
+        for row in range(col + 1, n):
+            if abs(a[row, col]) > abs(a[pivot, col]):
+                pivot = row
+        if pivot != col:
+            for j in range(n):
+                a[col, j], a[pivot, j] = a[pivot, j], a[col, j]
+                out[col, j], out[pivot, j] = out[pivot, j], out[col, j]
+        scale = 1.0 / a[col, col]
+        for j in range(n):
+            a[col, j] *= scale
+            out[col, j] *= scale
+        for row in range(n):
+            if row != col:
+                factor = a[row, col]
+                for j in range(n):
+                    a[row, j] -= factor * a[col, j]
+                    out[row, j] -= factor * out[col, j]
+    return out
+
+
+def _predict_update(
+    x: FloatArray, p: FloatArray, f: FloatArray, q: FloatArray, z: FloatArray, h: FloatArray, r: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The posterior ``(x, P)`` after predicting with ``F``, ``Q`` and then
+    updating with ``z = H x + v``, ``v ~ N(0, R)``; new arrays, the inputs
+    are left as they were."""
+    x = _product(f, x, False)
+    p = _product(_product(f, p, False), f, True) + q
+    pht = _product(p, h, True)
+    k = _product(pht, _inverse(_product(h, pht, False) + r), False)
+    x = x + _product(k, z - _product(h, x, False), False)
+    i_kh = np.eye(x.shape[0]) - _product(k, h, False)
+    p = _product(_product(i_kh, p, False), i_kh, True) + _product(_product(k, r, False), k, True)
+    return x, p
+
+
+@functools.cache
+def compile_step() -> Callable[..., tuple[FloatArray, FloatArray]]:
+    """:func:`_predict_update` compiled (:func:`fdrio.compiled.compile_cached`);
+    warmed with the types of every call: C-ordered float64 matrices."""
+    eye, column = np.eye(2), np.zeros((2, 1))
+    return compile_cached(_predict_update, "Kalman IMU step", column, eye, eye, eye, column, eye, eye)
