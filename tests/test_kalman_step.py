@@ -10,50 +10,52 @@ from filterpy.kalman import KalmanFilter
 
 from fdrio.config import FdrioConfig
 from fdrio.fusion.kalman_step import compile_step
+from fdrio.fusion.model import WZ, process_noise, transition_matrix
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 
 
 def _random_system(rng: np.random.Generator, n: int, m: int):
-    a, b = rng.standard_normal((n, n)), rng.standard_normal((n, n))
+    def spd(size: int, scale: float) -> np.ndarray:
+        a = rng.standard_normal((size, size))
+        return scale * (a @ a.T) + 0.01 * np.eye(size)
+
     x = rng.standard_normal((n, 1))
-    p = a @ a.T + 0.1 * np.eye(n)
-    f = np.eye(n) + 0.05 * rng.standard_normal((n, n))
-    q = 1e-3 * (b @ b.T)
+    q1, q2, q3 = spd(n, 1e-2), spd(n, 1e-3), spd(n, 1e-4)
     h = rng.standard_normal((m, n))
-    c = rng.standard_normal((m, m))
-    r = c @ c.T + 0.01 * np.eye(m)
     z = rng.standard_normal((m, 1))
-    return x, p, f, q, z, h, r
+    return x, spd(n, 1.0), q1, q2, q3, z, h, spd(m, 0.1)
 
 
-@pytest.mark.parametrize(("n", "m"), [(5, 3), (6, 3), (6, 4), (6, 1), (2, 2)])
-def test_step_equals_filterpy_predict_then_update(n, m):
+@pytest.mark.parametrize(("n", "m"), [(5, 3), (6, 3), (6, 4), (6, 1), (5, 2)])
+@pytest.mark.parametrize("rotating", [False, True])
+def test_step_equals_filterpy_predict_then_update(n, m, rotating):
     rng = np.random.default_rng(n * 10 + m)
     step = compile_step()
     for _ in range(20):
-        x, p, f, q, z, h, r = _random_system(rng, n, m)
+        x, p, q1, q2, q3, z, h, r = _random_system(rng, n, m)
+        dt = float(rng.uniform(1e-3, 0.3))
         kf = KalmanFilter(dim_x=n, dim_z=m)
         kf.x, kf.P = x.copy(), p.copy()
-        kf.predict(F=f, Q=q)
+        kf.predict(F=transition_matrix(n, dt, x[WZ, 0] if rotating else 0.0), Q=process_noise(q1, q2, q3, dt))
         kf.update(z, R=r, H=h)
-        x_step, p_step = step(x, p, f, q, z, h, r)
+        x_step, p_step = step(x, p, dt, rotating, q1, q2, q3, z, h, r)
         assert np.allclose(x_step, kf.x, rtol=1e-10, atol=1e-12)
         assert np.allclose(p_step, kf.P, rtol=1e-10, atol=1e-12)
 
 
 def test_step_leaves_its_inputs_alone():
-    x, p, f, q, z, h, r = _random_system(np.random.default_rng(3), 6, 3)
-    copies = [a.copy() for a in (x, p, f, q, z, h, r)]
-    compile_step()(x, p, f, q, z, h, r)
-    assert all(np.array_equal(a, b) for a, b in zip((x, p, f, q, z, h, r), copies))
+    arrays = _random_system(np.random.default_rng(3), 6, 3)
+    copies = [a.copy() for a in arrays]
+    x, p, q1, q2, q3, z, h, r = arrays
+    compile_step()(x, p, 0.005, True, q1, q2, q3, z, h, r)
+    assert all(np.array_equal(a, b) for a, b in zip(arrays, copies))
 
 
 def test_inverse_pivots_where_the_leading_entry_is_zero():
     # S with a zero in its top-left corner: elimination without pivoting divides by zero
-    h = np.eye(2)
+    zero = np.zeros((2, 2))
     r = np.array([[0.0, 1.0], [1.0, 0.0]])
-    x, p = np.zeros((2, 1)), np.zeros((2, 2))
-    x_step, _ = compile_step()(x, p, np.eye(2), np.zeros((2, 2)), np.array([[1.0], [2.0]]), h, r)
+    x_step, _ = compile_step()(np.zeros((2, 1)), zero, 0.0, False, zero, zero, zero, np.array([[1.0], [2.0]]), np.eye(2), r)
     assert np.all(np.isfinite(x_step))
 
 
@@ -83,10 +85,10 @@ def test_filter_with_the_compiled_step_follows_a_filterpy_only_filter():
     compiled = drive(kf_module.FusionFilter(config, 0.0))
     rng = np.random.default_rng(7)
 
-    def filterpy_step(x, p, f, q, z, h, r):
+    def filterpy_step(x, p, dt, rotating, q1, q2, q3, z, h, r):
         kf = KalmanFilter(dim_x=x.shape[0], dim_z=z.shape[0])
         kf.x, kf.P = x, p
-        kf.predict(F=f, Q=q)
+        kf.predict(F=transition_matrix(x.shape[0], dt, x[WZ, 0] if rotating else 0.0), Q=process_noise(q1, q2, q3, dt))
         kf.update(z, R=r, H=h)
         return kf.x, kf.P
 

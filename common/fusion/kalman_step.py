@@ -7,7 +7,8 @@ these 6 x 6 matrices in Python overhead (argument checks, a ``deepcopy`` of
 per scan. This module runs the same equations, in the same order, as
 filterpy's ``KalmanFilter.predict`` (``x = F x``, ``P = F P F^T + Q``) and
 ``update`` (``K = P H^T S^-1``, Joseph form ``P = (I - K H) P (I - K H)^T +
-K R K^T``) in one compiled call of a few microseconds. The products are
+K R K^T``) in one compiled call of a few microseconds, the transition and
+the process noise built inside it from :mod:`fdrio.fusion.model`. The products are
 plain loops: on matrices this small numba's BLAS and LAPACK calls cost more
 in their set-up than in their arithmetic. filterpy still holds the state and
 does every other update (radar pairs, stops, the bias from a stop); a test
@@ -26,6 +27,7 @@ from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from ..compiled import compile_cached
+from .model import WZ, process_noise, transition_matrix
 
 FloatArray = NDArray[np.float64]
 
@@ -74,14 +76,22 @@ def _inverse(m: FloatArray) -> FloatArray:
     return out
 
 
+_transition = register_jitable(transition_matrix)
+_process_noise = register_jitable(process_noise)
+
+
 def _predict_update(
-    x: FloatArray, p: FloatArray, f: FloatArray, q: FloatArray, z: FloatArray, h: FloatArray, r: FloatArray
+    x: FloatArray, p: FloatArray, dt: float, rotating: bool, q1: FloatArray, q2: FloatArray, q3: FloatArray,
+    z: FloatArray, h: FloatArray, r: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """The posterior ``(x, P)`` after predicting with ``F``, ``Q`` and then
-    updating with ``z = H x + v``, ``v ~ N(0, R)``; new arrays, the inputs
-    are left as they were."""
+    """The posterior ``(x, P)`` after predicting over ``dt`` (the model of
+    :mod:`fdrio.fusion.model`: rotating frame at the prior's yaw rate when
+    ``rotating``, process noise from its coefficient matrices ``q1..q3``) and
+    then updating with ``z = H x + v``, ``v ~ N(0, R)``; new arrays, the
+    inputs are left as they were."""
+    f = _transition(x.shape[0], dt, x[WZ, 0] if rotating else 0.0)
     x = _product(f, x, False)
-    p = _product(_product(f, p, False), f, True) + q
+    p = _product(_product(f, p, False), f, True) + _process_noise(q1, q2, q3, dt)
     pht = _product(p, h, True)
     k = _product(pht, _inverse(_product(h, pht, False) + r), False)
     x = x + _product(k, z - _product(h, x, False), False)
@@ -94,5 +104,6 @@ def _predict_update(
 def compile_step() -> Callable[..., tuple[FloatArray, FloatArray]]:
     """:func:`_predict_update` compiled (:func:`fdrio.compiled.compile_cached`);
     warmed with the types of every call: C-ordered float64 matrices."""
-    eye, column = np.eye(2), np.zeros((2, 1))
-    return compile_cached(_predict_update, "Kalman IMU step", column, eye, eye, eye, column, eye, eye)
+    eye, column = np.eye(6), np.zeros((6, 1))
+    h = np.eye(3, 6)
+    return compile_cached(_predict_update, "Kalman IMU step", column, eye, 0.01, True, eye, eye, eye, column[:3], h, np.eye(3))

@@ -89,12 +89,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import KalmanConfig
+from .model import AX, AY, BIAS, VX, VY, WZ, process_noise, transition_matrix
 from .stillness import StillnessWatch
 
 FloatArray = NDArray[np.float64]
 
-#: state indices
-VX, VY, WZ, AX, AY, BIAS = range(6)
 #: a stop under way ends at a radar speed of this many times ``stationary_speed``
 STOP_EXIT_FACTOR = 2.0
 #: bounds of the adaptive radar noise variance scale (1/2x .. 10x the std)
@@ -175,7 +174,6 @@ class FusionFilter:
         #: (bias, its variance) at the end of the last truly still pair of the held stop
         self._bias_save: tuple[float, float] | None = None
         self._q_terms = self._process_terms()
-        self._identity = np.eye(self._kf.dim_x)
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
         self._imu_step = imu_step()
@@ -252,8 +250,9 @@ class FusionFilter:
         else:
             z, h, r = np.array([[gyro], [ax], [ay]]), self._h_imu, self._r_imu
         if dt > 0.0:
+            q1, q2, q3 = self._q_terms
             self._kf.x, self._kf.P = self._imu_step(
-                self._kf.x, self._kf.P, self.transition(dt), self.process_covariance(dt), z, h, r
+                self._kf.x, self._kf.P, dt, self._config.rotating_frame, q1, q2, q3, z, h, r
             )
         else:
             self._kf.update(z, R=r, H=h)
@@ -354,21 +353,16 @@ class FusionFilter:
 
     # -- model ----------------------------------------------------------
     def transition(self, dt: float) -> FloatArray:
-        """State transition over ``dt`` (constant acceleration)."""
-        f = self._identity.copy()
-        f[VX, AX] = f[VY, AY] = dt
-        if self._config.rotating_frame:
-            wz = float(self._kf.x[WZ, 0])
-            f[VX, VY] = wz * dt
-            f[VY, VX] = -wz * dt
-        return f
+        """State transition over ``dt`` (:func:`fdrio.fusion.model.transition_matrix`,
+        at the current yaw rate in the rotating frame)."""
+        wz = float(self._kf.x[WZ, 0]) if self._config.rotating_frame else 0.0
+        return transition_matrix(self._kf.dim_x, dt, wz)
 
     def process_covariance(self, dt: float) -> FloatArray:
         """Exact discrete process noise of the white-noise model over ``dt``:
         ``Q1 dt + Q2 dt^2 + Q3 dt^3`` with the coefficient matrices made once
         (the IMU's stamps jitter, so ``dt`` is rarely the previous one)."""
-        q1, q2, q3 = self._q_terms
-        return q1 * dt + q2 * (dt * dt) + q3 * (dt * dt * dt)
+        return process_noise(*self._q_terms, dt)
 
     def _process_terms(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The matrices of ``dt``, ``dt^2`` and ``dt^3`` in the process noise:
