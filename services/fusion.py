@@ -201,9 +201,15 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
     """Fuse until both upstream services ended their streams, or a signal."""
     stop = stop or stop_on_signals()
     stream = config.stream
-    warm_up()  # filterpy's import and the compiled step now, not in the first event's latency
     bus = Bus(settings, stream.vehicle, "fusion", stream.mode)
     try:
+        # filterpy's import and the compiled step now, not in the first event's
+        # latency; after the session opens, so that its links to the other
+        # peers form meanwhile. Measured: with the warm-up before the session,
+        # a logger stopped for 8 s just after the run began lost the fusion's
+        # first 313 poses (tests/test_reliability_faults.py, under load, 2 runs
+        # of 2); with it here, none (3 of 3)
+        warm_up()
         inbox = bus.inbox(bus.keys.init, bus.keys.imu, bus.keys.odom_radar, bus.keys.eos)
         fuser = _Fuser(config, _Publisher(bus), bus.stats)
         eos_pub = bus.publisher(bus.keys.eos, control=True)
