@@ -3,7 +3,7 @@
 Why: the filter takes an IMU sample 200 times a second, 50 times per radar
 scan. filterpy's ``predict`` and ``update`` spend 60 to 85 us a call pair on
 these 6 x 6 matrices in Python overhead (argument checks, a ``deepcopy`` of
-``z``, copies of the prior and posterior), a sixth of the default's whole CPU
+``z``, copies of the prior and posterior), an eighth of the default's whole CPU
 per scan. This module runs the same equations, in the same order, as
 filterpy's ``KalmanFilter.predict`` (``x = F x``, ``P = F P F^T + Q``) and
 ``update`` (``K = P H^T S^-1``, Joseph form ``P = (I - K H) P (I - K H)^T +
