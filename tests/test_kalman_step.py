@@ -96,3 +96,24 @@ def test_filter_with_the_compiled_step_follows_a_filterpy_only_filter():
     reference_filter._imu_step = filterpy_step  # noqa: SLF001 - the step under test, swapped for filterpy's
     reference = drive(reference_filter)
     assert np.allclose(compiled, reference, rtol=1e-9, atol=1e-12)
+
+
+def test_a_cached_step_that_disagrees_with_the_model_is_compiled_afresh(monkeypatch):
+    """What a cache older than an edit of fdrio.fusion.model loads (numba sees
+    edits to kalman_step.py only): a step that differs from the Python one."""
+    from fdrio.fusion import kalman_step
+
+    def stale(x, p, dt, rotating, q1, q2, q3, z, h, r):
+        fresh_x, fresh_p = kalman_step._predict_update(x, p, dt, rotating, q1, q2, q3, z, h, r)
+        return fresh_x + 1e-6, fresh_p
+
+    monkeypatch.setattr(kalman_step, "compile_cached", lambda function, what, *args: stale)
+    kalman_step.compile_step.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="differs from fdrio.fusion.model"):
+            step = kalman_step.compile_step()
+        probe = kalman_step._probe()
+        assert step is not stale
+        assert all(np.allclose(a, b, rtol=1e-12) for a, b in zip(step(*probe), kalman_step._predict_update(*probe)))
+    finally:
+        kalman_step.compile_step.cache_clear()  # later tests get the cached step again

@@ -20,13 +20,14 @@ Imported only where a filter is built: it imports numba (about 0.5 s of CPU).
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import Callable
 
 import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import NDArray
 
-from ..compiled import compile_cached
+from ..compiled import compile_cached, compile_uncached
 from .model import WZ, process_noise, transition_matrix
 
 FloatArray = NDArray[np.float64]
@@ -100,10 +101,41 @@ def _predict_update(
     return x, p
 
 
+def _probe() -> tuple:
+    """Arguments of one typical call with distinct values (C-ordered float64
+    matrices, the 6-state filter in the rotating frame): the warm-up, and
+    the check of the compiled step against this module's Python."""
+    n = 6
+    ramp = np.arange(1.0, n * n + 1.0).reshape(n, n) / (n * n)
+    spd = ramp @ ramp.T + np.eye(n)
+    h = np.eye(3, n)
+    h[0, n - 1] = 1.0
+    return (np.linspace(0.5, 1.5, n).reshape(n, 1), spd, 0.01, True, 0.1 * spd, 0.01 * spd, 0.001 * spd,
+            np.array([[0.2], [-0.3], [0.4]]), h, np.diag([1e-4, 0.09, 0.09]))
+
+
 @functools.cache
 def compile_step() -> Callable[..., tuple[FloatArray, FloatArray]]:
-    """:func:`_predict_update` compiled (:func:`fdrio.compiled.compile_cached`);
-    warmed with the types of every call: C-ordered float64 matrices."""
-    eye, column = np.eye(6), np.zeros((6, 1))
-    h = np.eye(3, 6)
-    return compile_cached(_predict_update, "Kalman IMU step", column, eye, 0.01, True, eye, eye, eye, column[:3], h, np.eye(3))
+    """:func:`_predict_update` compiled (:func:`fdrio.compiled.compile_cached`),
+    then checked against the same function run as Python on :func:`_probe`.
+    Why: numba's cache notices edits to this file only, not to
+    :mod:`fdrio.fusion.model`, whose formulas the step compiles in; a step
+    loaded from a cache older than the model would silently differ from the
+    filter's Python predicts, so a disagreement compiles it afresh, in
+    memory, with a warning that says how to clear the cache."""
+    probe = _probe()
+    kernel = compile_cached(_predict_update, "Kalman IMU step", *probe)
+    if _agrees(kernel, probe):
+        return kernel
+    warnings.warn(
+        "the cached Kalman IMU step differs from fdrio.fusion.model (a cache older than an edit of it): "
+        f"compiled afresh in memory; touch {__file__} or clear NUMBA_CACHE_DIR to refresh the cache",
+        RuntimeWarning, stacklevel=2,
+    )
+    return compile_uncached(_predict_update, *probe)
+
+
+def _agrees(kernel: Callable[..., tuple[FloatArray, FloatArray]], probe: tuple) -> bool:
+    """Whether ``kernel`` gives what :func:`_predict_update` gives as Python."""
+    compiled, python = kernel(*probe), _predict_update(*probe)
+    return all(np.allclose(a, b, rtol=1e-12, atol=1e-15) for a, b in zip(compiled, python))

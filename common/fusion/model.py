@@ -3,7 +3,9 @@
 Why a module of its own: the same two formulas run in Python (the predicts
 to radar measurements, the tests) and compiled inside the IMU-rate step
 (:mod:`fdrio.fusion.kalman_step`), so they are written once, in the subset
-of numpy that numba compiles, and without importing numba here.
+of numpy that numba compiles, and without importing numba here. numba's
+cache does not see edits to this file; the step checks itself against it
+when it loads (:func:`fdrio.fusion.kalman_step.compile_step`).
 """
 
 from __future__ import annotations
