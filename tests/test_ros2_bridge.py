@@ -135,6 +135,11 @@ def _until(condition, timeout: float = 20.0) -> None:
     assert condition(), "timed out"
 
 
+def _tokens(node: RosNode, part: str) -> list[str]:
+    """The liveliness tokens the node has seen that contain ``part``."""
+    return [t for t in node.tokens if part in t]
+
+
 @pytest.fixture()
 def bridge() -> Iterator[tuple[Bus, RosNode]]:
     port = free_port()
@@ -160,11 +165,12 @@ def bridge() -> Iterator[tuple[Bus, RosNode]]:
 def test_the_bridge_is_a_ros2_node_publishing_odometry_and_tf(bridge: tuple[Bus, RosNode]) -> None:
     hub, node = bridge
     prefix = "@ros2_lv/0/"
-    _until(lambda: any(t.endswith("/NN/%/%/fdrio_bridge") for t in node.tokens))
-    (odom_token,) = [t for t in node.tokens if "/MP/%/%/fdrio_bridge/%fdrio%odom/" in t]
+    odom, imu = "/MP/%/%/fdrio_bridge/%fdrio%odom/", "/MS/%/%/fdrio_bridge/%imu/sensor_msgs::msg::dds_::Imu_/"
+    # the node's token and its entities' tokens arrive one by one: wait for all three
+    _until(lambda: _tokens(node, "/NN/%/%/fdrio_bridge") and _tokens(node, odom) and _tokens(node, imu))
+    (odom_token,) = _tokens(node, odom)
     assert odom_token.startswith(prefix) and odom_token.endswith(
         f"/nav_msgs::msg::dds_::Odometry_/{PUBLISHED_HASHES['nav_msgs/msg/Odometry']}/::,10:,:,:,,")
-    assert any("/MS/%/%/fdrio_bridge/%imu/sensor_msgs::msg::dds_::Imu_/" in t for t in node.tokens)
 
     init = hub.publisher(hub.keys.init, control=True)
     init.put(m.Init(0, 1000.0, *ORIGIN, "seq", "boreas", 0.5, 1, 1))
