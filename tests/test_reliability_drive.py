@@ -146,7 +146,7 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
         "offline with the stream's gaps": _end_error(cf.t[-1], cf.x[-1], cf.y[-1], gt),
         "streamed with kills": _end_error(t[-1], xy[-1, 0], xy[-1, 1], gt),
     }
-    print(f"end-point errors (m): {errors}; fusion counts: {fusion_status}")
+    print(f"end-point errors (m): {errors}; fusion counts: {fusion_status}; its end of stream: {eos['fusion']}")
     # the growth over the offline run is what the gaps' IMU-only drift explains, plus
     # RESUME_SLACK_M: what resuming cannot restore (the filter's extra states: the bias
     # variance and its cross-covariances, the stop tracking) and the first pair after
