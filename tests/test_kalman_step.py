@@ -26,6 +26,15 @@ def _random_system(rng: np.random.Generator, n: int, m: int):
     return x, spd(n, 1.0), q1, q2, q3, z, h, spd(m, 0.1)
 
 
+def _filterpy_step(x, p, dt, rotating, q1, q2, q3, z, h, r):
+    """The step's arguments through filterpy's own predict and update."""
+    kf = KalmanFilter(dim_x=x.shape[0], dim_z=z.shape[0])
+    kf.x, kf.P = x.copy(), p.copy()
+    kf.predict(F=transition_matrix(x.shape[0], dt, x[WZ, 0] if rotating else 0.0), Q=process_noise(q1, q2, q3, dt))
+    kf.update(z, R=r, H=h)
+    return kf.x, kf.P
+
+
 @pytest.mark.parametrize(("n", "m"), [(5, 3), (6, 3), (6, 4), (6, 1), (5, 2)])
 @pytest.mark.parametrize("rotating", [False, True])
 def test_step_equals_filterpy_predict_then_update(n, m, rotating):
@@ -34,13 +43,21 @@ def test_step_equals_filterpy_predict_then_update(n, m, rotating):
     for _ in range(20):
         x, p, q1, q2, q3, z, h, r = _random_system(rng, n, m)
         dt = float(rng.uniform(1e-3, 0.3))
-        kf = KalmanFilter(dim_x=n, dim_z=m)
-        kf.x, kf.P = x.copy(), p.copy()
-        kf.predict(F=transition_matrix(n, dt, x[WZ, 0] if rotating else 0.0), Q=process_noise(q1, q2, q3, dt))
-        kf.update(z, R=r, H=h)
+        x_ref, p_ref = _filterpy_step(x, p, dt, rotating, q1, q2, q3, z, h, r)
         x_step, p_step = step(x, p, dt, rotating, q1, q2, q3, z, h, r)
-        assert np.allclose(x_step, kf.x, rtol=1e-10, atol=1e-12)
-        assert np.allclose(p_step, kf.P, rtol=1e-10, atol=1e-12)
+        assert np.allclose(x_step, x_ref, rtol=1e-10, atol=1e-12)
+        assert np.allclose(p_step, p_ref, rtol=1e-10, atol=1e-12)
+
+
+def test_a_step_of_no_time_is_the_update_alone():
+    """dt = 0 (the filter's first measurement): filterpy's update without a predict."""
+    x, p, q1, q2, q3, z, h, r = _random_system(np.random.default_rng(5), 6, 4)
+    kf = KalmanFilter(dim_x=6, dim_z=4)
+    kf.x, kf.P = x.copy(), p.copy()
+    kf.update(z, R=r, H=h)
+    x_step, p_step = compile_step()(x, p, 0.0, True, q1, q2, q3, z, h, r)
+    assert np.allclose(x_step, kf.x, rtol=1e-10, atol=1e-12)
+    assert np.allclose(p_step, kf.P, rtol=1e-10, atol=1e-12)
 
 
 def test_step_leaves_its_inputs_alone():
@@ -85,15 +102,8 @@ def test_filter_with_the_compiled_step_follows_a_filterpy_only_filter():
     compiled = drive(kf_module.FusionFilter(config, 0.0))
     rng = np.random.default_rng(7)
 
-    def filterpy_step(x, p, dt, rotating, q1, q2, q3, z, h, r):
-        kf = KalmanFilter(dim_x=x.shape[0], dim_z=z.shape[0])
-        kf.x, kf.P = x, p
-        kf.predict(F=transition_matrix(x.shape[0], dt, x[WZ, 0] if rotating else 0.0), Q=process_noise(q1, q2, q3, dt))
-        kf.update(z, R=r, H=h)
-        return kf.x, kf.P
-
     reference_filter = kf_module.FusionFilter(config, 0.0)
-    reference_filter._imu_step = filterpy_step  # noqa: SLF001 - the step under test, swapped for filterpy's
+    reference_filter._imu_step = _filterpy_step  # noqa: SLF001 - the step under test, swapped for filterpy's
     reference = drive(reference_filter)
     assert np.allclose(compiled, reference, rtol=1e-9, atol=1e-12)
 

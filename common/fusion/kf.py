@@ -249,13 +249,10 @@ class FusionFilter:
             z, h, r = np.array([[gyro], [ax], [ay], [0.0]]), self._h_imu_still, self._r_imu_still
         else:
             z, h, r = np.array([[gyro], [ax], [ay]]), self._h_imu, self._r_imu
-        if dt > 0.0:
-            q1, q2, q3 = self._q_terms
-            self._kf.x, self._kf.P = self._imu_step(
-                self._kf.x, self._kf.P, dt, self._config.rotating_frame, q1, q2, q3, z, h, r
-            )
-        else:
-            self._kf.update(z, R=r, H=h)
+        # dt = 0 (the first measurement, or a stamp repeated) predicts with F = I
+        # and Q = 0: exactly no predict, as _predict_to skips it
+        q1, q2, q3 = self._q_terms
+        self._kf.x, self._kf.P = self._imu_step(self._kf.x, self._kf.P, dt, self._config.rotating_frame, q1, q2, q3, z, h, r)
 
     def process_radar(
         self, t: float, vx: float, vy: float, wz: float, quality: float, *, yaw_measured: bool = True, pair_dt: float = 0.0
