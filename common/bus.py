@@ -33,12 +33,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import zenoh
 
 from .config import StreamConfig
-from .messages import Eos, Keys, Message, MessageError, Status, decode, encode
+from .messages import Eos, Keys, Message, MessageError, Status, decode_all, encode, encode_batch
 
 #: the port a service connects to when nothing else is configured (zenoh's own default)
 DEFAULT_PORT = 7447
@@ -209,11 +209,17 @@ class Publisher:
     def put(self, message: Message) -> None:
         self.put_bytes(encode(message))
 
-    def put_bytes(self, payload: bytes) -> None:
-        """An already encoded payload (a message relayed from a log as it
-        travelled, or a test's deliberately malformed one)."""
+    def put_batch(self, messages: Sequence[Message]) -> None:
+        """Several messages of an IMU-rate key in one payload
+        (:func:`fdrio.messages.encode_batch`); ``sent`` counts messages."""
+        if messages:
+            self.put_bytes(encode_batch(messages), len(messages))
+
+    def put_bytes(self, payload: bytes, messages: int = 1) -> None:
+        """An already encoded payload of ``messages`` messages (a message
+        relayed from a log as it travelled, or a test's deliberately malformed one)."""
         self._publisher.put(payload)
-        self.sent += 1
+        self.sent += messages
 
 
 class ForeignPublisher:
@@ -479,15 +485,15 @@ class LatestValues:
         """Hold ``payload`` if it is a valid message for ``key``: a malformed
         one never displaces the last good one."""
         try:
-            message = decode(payload, key)
+            messages = decode_all(payload, key)
         except MessageError:
             return
-        self.keep(key, payload, message)
+        self.keep(key, payload, messages[-1])
 
     def keep(self, key: str, payload: bytes, message: Message) -> None:
-        """Hold ``payload``, already decoded (and so valid) as ``message``: a
-        service that decodes every message anyway (the logger) feeds its
-        memory this way instead of decoding each one twice."""
+        """Hold ``payload``, already decoded (and so valid), whose last
+        message is ``message``: a service that decodes every message anyway
+        (the logger) feeds its memory this way instead of decoding each one twice."""
         slot = message.source if isinstance(message, Eos) else ""
         with self._lock:
             self._values[(key, slot)] = payload
@@ -647,11 +653,12 @@ class Bus:
         return None
 
     def recall_message(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> Message | None:
-        """:meth:`recall`, decoded (``None`` also when the answer is not a
-        valid message for that key: a foreign store's)."""
+        """:meth:`recall`, decoded: the newest message (of a batch, its last;
+        ``None`` also when the answer is not a valid message for that key: a
+        foreign store's)."""
         payload = self.recall(key, timeout)
         try:
-            return None if payload is None else decode(payload, key)
+            return None if payload is None else decode_all(payload, key)[-1]
         except MessageError:
             return None
 

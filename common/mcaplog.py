@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 from .datasets.base import DatasetError, PoseSeries
 from .datasets.png import encode_gray_png
 from .geometry import wrap_angle
-from .messages import MessageError, Pose, decode
+from .messages import MessageError, Pose, decode_all
 from .ros2.frames import BASE_LINK, MAP, ODOM, OdomFrame, quaternion_yaw
 from .ros2.messages import time_parts
 from .ros2.typesupport import TF_MESSAGE, deserialize, message_definition
@@ -646,11 +646,13 @@ def _raw_poses(reader: RunLogReader) -> PoseSeries | None:
         if message.schema_name != RAW_POSE_SCHEMA:
             continue
         try:
-            pose = decode(message.data)
+            poses = decode_all(message.data)  # one pose, or a batch of them
         except MessageError:
             continue  # a foreign payload the logger kept as evidence (it shares the key's channel)
-        if isinstance(pose, Pose) and all(math.isfinite(v) for v in (pose.t, pose.x, pose.y, pose.yaw)):
-            rows.append((pose.t, pose.x, pose.y, pose.yaw))
+        rows.extend(
+            (pose.t, pose.x, pose.y, pose.yaw) for pose in poses
+            if isinstance(pose, Pose) and all(math.isfinite(v) for v in (pose.t, pose.x, pose.y, pose.yaw))
+        )
     if not rows:
         return None
     t, x, y, yaw = (np.array(column) for column in zip(*rows))

@@ -12,6 +12,15 @@ numpy arrays travel as ``{"dtype": str, "shape": [..], "data": raw bytes}``
 field's type and every array's dtype and shape, and raises
 :class:`MessageError` otherwise: the services count that as a rejected
 message and carry on.
+
+Batches: the IMU-rate keys (``imu``, ``state``, ``pose``) may carry several
+messages of their type in one payload, ``{"schema": "fdrio.Batch", "version":
+<int>, "items": [<message map>, ...]}`` (:func:`encode_batch`,
+:func:`decode_all`). Why: at 200 Hz a message each cost more in the
+bindings of zenoh, msgpack and MCAP, once per message in every process it
+passes, than the filter's work on it; a sender batches only what it has at
+once (a replay at full speed, a fusion that had a backlog), so at real time
+a batch is one message and adds no latency.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import msgpack
@@ -28,8 +38,9 @@ from numpy.typing import NDArray
 
 #: bumped whenever a field changes meaning, is added or removed
 #: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
-#: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``)
-SCHEMA_VERSION = 5
+#: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``;
+#: version 6 the batch, :data:`BATCH_SCHEMA`)
+SCHEMA_VERSION = 6
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -276,7 +287,10 @@ class Status(Message):
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.SCHEMA: cls for cls in (Init, Scan, Imu, OdomRadar, State, Pose, Eos, Status)
 }
-
+#: schema name of a batch of messages of one IMU-rate type (see the module's docstring)
+BATCH_SCHEMA = "fdrio.Batch"
+#: the types a batch may hold: one event's messages at IMU rate
+BATCHABLE: tuple[type[Message], ...] = (Imu, State, Pose)
 
 
 def _key_types() -> dict[str, type[Message]]:
@@ -312,13 +326,35 @@ def _pack_value(value: Any) -> Any:
     return value
 
 
-def encode(message: Message) -> bytes:
-    """Serialise a message (validated first, so a bad one never leaves)."""
+def _message_map(message: Message) -> dict[str, Any]:
+    """A message's wire map (validated first, so a bad one never leaves)."""
     message.check()
     payload: dict[str, Any] = {"schema": message.SCHEMA, "version": SCHEMA_VERSION}
     for name, *_ in _fields_of(type(message))[1]:
         payload[name] = _pack_value(getattr(message, name))
-    return msgpack.packb(payload, use_bin_type=True)
+    return payload
+
+
+def encode(message: Message) -> bytes:
+    """Serialise a message (validated first, so a bad one never leaves)."""
+    return msgpack.packb(_message_map(message), use_bin_type=True)
+
+
+def encode_batch(messages: Sequence[Message]) -> bytes:
+    """Serialise messages of one :data:`BATCHABLE` type, in increasing
+    ``seq``, as one payload; one message is sent as itself (what a consumer
+    at real time receives is the plain message)."""
+    if not messages:
+        raise ValueError("a batch needs at least one message")
+    if len(messages) == 1:
+        return encode(messages[0])
+    kind = type(messages[0])
+    if kind not in BATCHABLE or any(type(m) is not kind for m in messages):
+        raise ValueError(f"a batch holds messages of one of {[c.SCHEMA for c in BATCHABLE]}, got {sorted({m.SCHEMA for m in messages})}")
+    if any(b.seq <= a.seq for a, b in zip(messages, messages[1:])):
+        raise ValueError(f"{kind.SCHEMA} batch: sequence numbers must increase")
+    items = [_message_map(m) for m in messages]
+    return msgpack.packb({"schema": BATCH_SCHEMA, "version": SCHEMA_VERSION, "items": items}, use_bin_type=True)
 
 
 @functools.lru_cache(maxsize=256)
@@ -409,26 +445,66 @@ def _fields_of(cls: type[Message]) -> tuple[frozenset[str], tuple[tuple[str, int
     return frozenset(name for name, *_ in fields) | {"schema", "version"}, fields
 
 
-def decode(payload: bytes, key: str | None = None) -> Message:
-    """Parse and validate one payload; :class:`MessageError` says what is wrong.
-
-    ``key``: the key it arrived on; a message of another type than the key
-    carries (an end of stream on the IMU key, say) is rejected too."""
+def _unpacked_map(payload: bytes) -> dict[Any, Any]:
     try:
         raw = msgpack.unpackb(payload, raw=False)
     except Exception as err:  # msgpack raises several unrelated types
         raise MessageError(f"not a msgpack payload: {err}") from None
     if not isinstance(raw, dict):
         raise MessageError("payload is not a msgpack map")
-    schema = raw.get("schema")
-    cls = MESSAGE_TYPES.get(schema) if isinstance(schema, str) else None
-    if cls is None:
-        raise MessageError(f"unknown schema {schema!r}")
-    version = raw.get("version")
+    return raw
+
+
+def _check_version(schema: str, version: Any) -> int:
     if isinstance(version, bool) or not (isinstance(version, int) and OLDEST_READABLE_VERSION <= version <= SCHEMA_VERSION):
         raise MessageError(
             f"{schema}: version {version!r}, this build reads versions {OLDEST_READABLE_VERSION} to {SCHEMA_VERSION}"
         )
+    return version
+
+
+def decode(payload: bytes, key: str | None = None) -> Message:
+    """Parse and validate one payload; :class:`MessageError` says what is wrong.
+
+    ``key``: the key it arrived on; a message of another type than the key
+    carries (an end of stream on the IMU key, say) is rejected too. A batch
+    is refused here (it is not one message): read IMU-rate keys with
+    :func:`decode_all`."""
+    raw = _unpacked_map(payload)
+    if raw.get("schema") == BATCH_SCHEMA:
+        raise MessageError(f"{BATCH_SCHEMA}: several messages in one payload (read them with decode_all)")
+    return _message_of(raw, key)
+
+
+def decode_all(payload: bytes, key: str | None = None) -> list[Message]:
+    """The messages of one payload, in order: a batch's items, or the one
+    message; every item checked as :func:`decode` checks a message, and the
+    batch itself (one :data:`BATCHABLE` type, increasing ``seq``)."""
+    raw = _unpacked_map(payload)
+    if raw.get("schema") != BATCH_SCHEMA:
+        return [_message_of(raw, key)]
+    _check_version(BATCH_SCHEMA, raw.get("version"))
+    if set(raw) != {"schema", "version", "items"}:
+        raise MessageError(f"{BATCH_SCHEMA}: expected the fields schema, version and items, got {sorted(map(str, raw))}")
+    items = raw["items"]
+    if not isinstance(items, list) or len(items) < 2 or not all(isinstance(item, dict) for item in items):
+        raise MessageError(f"{BATCH_SCHEMA}: items must be a list of two or more message maps")
+    messages = [_message_of(item, key) for item in items]
+    kind = type(messages[0])
+    if kind not in BATCHABLE or any(type(m) is not kind for m in messages):
+        raise MessageError(f"{BATCH_SCHEMA}: items of {sorted({m.SCHEMA for m in messages})}, a batch holds one IMU-rate type")
+    if any(b.seq <= a.seq for a, b in zip(messages, messages[1:])):
+        raise MessageError(f"{BATCH_SCHEMA}: {kind.SCHEMA} sequence numbers do not increase")
+    return messages
+
+
+def _message_of(raw: dict[Any, Any], key: str | None) -> Message:
+    """The message a wire map holds (see :func:`decode`)."""
+    schema = raw.get("schema")
+    cls = MESSAGE_TYPES.get(schema) if isinstance(schema, str) else None
+    if cls is None:
+        raise MessageError(f"unknown schema {schema!r}")
+    version = _check_version(schema, raw.get("version"))
     names, fields = _fields_of(cls)
     extra = raw.keys() - names
     if extra:

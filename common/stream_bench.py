@@ -33,7 +33,7 @@ from .config import FdrioConfig, to_toml
 from .datasets.base import RadarScan, SequenceReader
 from .datasets.registry import open_sequence, writer_for
 from .mcaplog import RunLogReader
-from .messages import Keys, Pose, Scan, decode
+from .messages import Keys, Pose, Scan, decode_all
 from .supervise import services_below, tree_cpu_seconds
 
 
@@ -45,11 +45,11 @@ def log_times(mcap: Path, vehicle: str) -> tuple[dict[float, int], dict[float, i
     scans: dict[float, int] = {}
     poses: dict[float, int] = {}
     for logged in RunLogReader(mcap).messages([keys.scan, keys.pose]):
-        message = decode(logged.data)
-        if isinstance(message, Scan) and not message.error:
-            scans.setdefault(message.t, logged.publish_time_ns)
-        elif isinstance(message, Pose) and message.source == "radar":
-            poses.setdefault(message.t, logged.publish_time_ns)
+        for message in decode_all(logged.data):  # a batch arrived at once
+            if isinstance(message, Scan) and not message.error:
+                scans.setdefault(message.t, logged.publish_time_ns)
+            elif isinstance(message, Pose) and message.source == "radar":
+                poses.setdefault(message.t, logged.publish_time_ns)
     return scans, poses
 
 

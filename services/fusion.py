@@ -3,7 +3,8 @@
 It drives :class:`fdrio.pipeline.Fusion`, the object ``fdrio run`` drives, in
 the offline event order, and publishes the filter state and the pose after
 every event (``state`` and ``pose`` at IMU rate, plus the poses at the scan
-times, ``source = "radar"``).
+times, ``source = "radar"``); the events one input lets it fuse leave as one
+batch per key (:func:`fdrio.messages.encode_batch`).
 
 The order buffer (:class:`fdrio.pipeline.ordering.EventOrder`) restores the
 offline event order after the radar branch's latency; see that module.
@@ -30,18 +31,27 @@ import numpy as np
 from fdrio.bus import Bus, BusSettings, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.fusion.kf import FusionFilter, warm_up
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, Status, decode
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, Status, decode_all
 from fdrio.pipeline import FusedState, Fusion, ImuEvent
 from fdrio.pipeline.gaps import Gap, SequenceGaps
 from fdrio.pipeline.ordering import EventOrder, measurement_from
 
 
+#: events in one batch at most: bounded messages, however many events one
+#: radar output releases at once (a lossless run's backlog)
+FUSED_BATCH_MOST = 64
+
+
 class _Publisher:
-    """State and pose messages for each fused state."""
+    """State and pose messages for each fused state, sent at :meth:`flush`:
+    the events fused in one go leave as one batch per key (one message
+    each when they came one by one, at real time)."""
 
     def __init__(self, bus: Bus) -> None:
         self.state = bus.publisher(bus.keys.state)
         self.pose = bus.publisher(bus.keys.pose)
+        self._states: list[State] = []
+        self._poses: list[Pose] = []
 
     def put(self, fused: FusedState | None, kf: FusionFilter | None, imu: SequenceGaps, radar: SequenceGaps) -> None:
         """``kf``: the filter right after the event, for the state's covariance and gyro bias;
@@ -49,11 +59,18 @@ class _Publisher:
         if fused is None:
             return
         covariance, bias = (kf.covariance, kf.gyro_bias) if kf is not None else (np.zeros((0, 0)), 0.0)
-        self.state.put(State(
-            self.state.sent, fused.t, fused.state, fused.source, covariance, bias,
+        self._states.append(State(
+            self.state.sent + len(self._states), fused.t, fused.state, fused.source, covariance, bias,
             imu.last_seq, radar.last_seq, radar.last_t or 0.0,
         ))
-        self.pose.put(Pose(self.pose.sent, fused.t, *fused.pose, fused.source))
+        self._poses.append(Pose(self.pose.sent + len(self._poses), fused.t, *fused.pose, fused.source))
+        if len(self._poses) >= FUSED_BATCH_MOST:
+            self.flush()
+
+    def flush(self) -> None:
+        self.state.put_batch(self._states)
+        self.pose.put_batch(self._poses)
+        self._states, self._poses = [], []
 
 
 #: the services whose end-of-stream markers end the fusion's input
@@ -84,17 +101,19 @@ class _Fuser:
 
     def receive(self, key: str, payload: bytes) -> None:
         try:
-            message = decode(payload, key)
+            messages = decode_all(payload, key)
         except MessageError:
             self.stats.add("rejected")
             return
-        self.stats.add("in")
+        self.stats.add("in", len(messages))
+        if isinstance(messages[0], (Imu, OdomRadar)):  # a batch holds one type
+            self.early.extend(m for m in messages if isinstance(m, (Imu, OdomRadar)))
+            return
+        message = messages[0]
         if isinstance(message, Init) and self.fusion is None:
             self.fusion = Fusion(self.config, message.t, (message.x, message.y, message.yaw), history=False)
             self.imu, self.radar = SequenceGaps("imu", -1, message.t), SequenceGaps("radar", -1, message.t)
             self.stats.state = "running"
-        elif isinstance(message, (Imu, OdomRadar)):
-            self.early.append(message)
         elif isinstance(message, Eos):
             self.ended.add(message.source)
             if message.source == "replay":
@@ -160,6 +179,7 @@ class _Fuser:
             else:
                 fused = self.fusion.on_radar(message.t, measurement_from(message))
             self.out.put(fused, self.fusion.filter, self.imu, self.radar)
+        self.out.flush()
         self.stats.set("out", self.out.pose.sent)
         self.stats.set("forced", self.order.forced)
         self.stats.set("scan_seq", self.radar.last_seq)  # the replay's credit: how far the fusion has got

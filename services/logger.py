@@ -1,7 +1,8 @@
 """The logger service: every bus message of a vehicle into one MCAP run log.
 
 It subscribes to ``fdrio/<vehicle>/**`` and writes each payload as it
-travelled (msgpack, on a channel named by its key), the ROS 2 view of the run
+travelled (msgpack, on a channel named by its key; a batch of IMU-rate
+messages is one record, at its newest message's time), the ROS 2 view of the run
 (:class:`fdrio.ros2.view.RosView`: ``/tf_static``, ``/tf``, ``/fdrio/odom``,
 ``/imu``), the poses in ``odom`` to the Foxglove trajectory and trail, the
 filter states to ``/fdrio/state``, and every N-th radar scan as a cartesian
@@ -39,7 +40,7 @@ from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.png_fast import compile_decoder
 from fdrio.mcaplog import FILTER_STATE_FIELDS, RunLogWriter, unused_path
-from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, State, Status, decode, is_final_eos
+from fdrio.messages import Eos, Init, Message, MessageError, Pose, Scan, State, Status, decode_all, is_final_eos
 from fdrio.pipeline.scan_messages import radar_scan_of
 from fdrio.radar.polar import PolarToCartesian
 from fdrio.ros2.view import RosView
@@ -121,7 +122,9 @@ class LogRecorder:
         self._clock_ns: int | None = None
         self._held: list[tuple[str, bytes, str, int]] = []
         self.ros = RosView()
-        self.view = ViewRate(view_hz)
+        #: one rate per fused type: a batch of states comes before its poses,
+        #: and the same times give both the same choice
+        self.views = {State: ViewRate(view_hz), Pose: ViewRate(view_hz)}
         self.memory = memory
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_SCANS)
         self.received = 0
@@ -139,25 +142,30 @@ class LogRecorder:
         """Log one payload (``received_ns``: when it arrived, wall clock; default
         now); True once the run's final end-of-stream marker arrived."""
         self.received += 1
+        messages: list[Message] = []
         try:
-            message: Message | None = decode(payload, key)
-            if not isinstance(message, _WALL_CLOCK) and not (math.isfinite(message.t) and message.t >= 0):
-                raise MessageError(f"{message.SCHEMA}: sensor time {message.t!r} is not a time")
+            messages = decode_all(payload, key)
+            for message in messages:
+                if not isinstance(message, _WALL_CLOCK) and not (math.isfinite(message.t) and message.t >= 0):
+                    raise MessageError(f"{message.SCHEMA}: sensor time {message.t!r} is not a time")
         except MessageError:
-            message = None  # logged raw anyway: a foreign message is evidence
+            messages = []  # logged raw anyway: a foreign message is evidence
             self.rejected += 1
-        schema = message.SCHEMA if message is not None else ""
+        newest = messages[-1] if messages else None
+        # a batch is one record, on the channel of its messages' type, at its newest message's time
+        schema = newest.SCHEMA if newest is not None else ""
         received_ns = time.time_ns() if received_ns is None else received_ns
-        if message is None or isinstance(message, _WALL_CLOCK):
+        if newest is None or isinstance(newest, _WALL_CLOCK):
             self._log_on_sensor_clock(key, payload, schema, received_ns)
         else:
-            time_ns = int(round(message.t * 1e9))
+            time_ns = int(round(max(m.t for m in messages) * 1e9))
             self._advance_clock(time_ns)
             self.log.raw(key, payload, time_ns, schema, received_ns)
-            self._route(message)
-        if message is not None and self.memory is not None:
-            self.memory.keep(key, payload, message)
-        return message is not None and is_final_eos(message)
+            for message in messages:
+                self._route(message)
+        if newest is not None and self.memory is not None:
+            self.memory.keep(key, payload, newest)
+        return newest is not None and is_final_eos(newest)
 
     def close(self) -> None:
         """Write what is still held (a run that never produced sensor data), then finish the file."""
@@ -181,8 +189,8 @@ class LogRecorder:
         self._held.clear()
 
     def _route(self, message: Message) -> None:
-        fused = isinstance(message, (Pose, State))
-        viewed = not fused or self.view.due(message.t, message.source)
+        view = self.views.get(type(message))
+        viewed = view is None or view.due(message.t, message.source)  # a State or a Pose: it has a source
         if viewed:
             for out in self.ros.feed(message):
                 self.log.ros2(out.topic, out.typename, out.data, out.t)

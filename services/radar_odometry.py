@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from fdrio.bus import Bus, BusSettings, Inbox, Latest, PeerWatch, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.fusion.gyro import GyroIntegral
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode_all
 from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 
 #: live mode: longest wait (s) of a scan for the IMU sample after it
@@ -175,18 +175,20 @@ class _Loop:
             return False
         key, payload = item
         try:
-            message = decode(payload, key)
+            messages = decode_all(payload, key)
         except MessageError:
             self._reject()
             return True
-        if isinstance(message, Scan):
+        message = messages[-1]
+        if isinstance(message, Imu):  # a batch holds one type
+            if self.gyro is not None:
+                samples = [m for m in messages if isinstance(m, Imu)]  # all of them
+                self.gyro_pending[0].extend(m.t for m in samples)
+                self.gyro_pending[1].extend(m.wz for m in samples)
+            self.imu_seen = max(self.imu_seen, message.seq)
+        elif isinstance(message, Scan):
             self.bus.stats.add("in")
             self.waiting.append(_Waiting(message.seq, message.t, message.imu_before, payload, not message.error, time.monotonic()))
-        elif isinstance(message, Imu):
-            if self.gyro is not None:
-                self.gyro_pending[0].append(message.t)
-                self.gyro_pending[1].append(message.wz)
-            self.imu_seen = max(self.imu_seen, message.seq)
         elif isinstance(message, Init) and self.init is None:
             self.init = message
             self.registrar.warm_up(message.resolution)

@@ -3,8 +3,8 @@
 It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
 uses), reads each scan file a few ahead, in threads (:class:`ScanSource`:
 forwarded as stored in lossless mode, decoded in live mode), and publishes
-the initial pose, the scans and the IMU samples, then an end-of-stream
-marker with the counts. Pacing: real time (``stream.rate = 1``), k x real
+the initial pose, the scans and the IMU samples (those due at once in one
+message: :class:`ImuBatch`), then an end-of-stream marker with the counts. Pacing: real time (``stream.rate = 1``), k x real
 time, or as fast as the consumers take it (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
 odometry's messages are the acknowledgements), so memory stays bounded however
@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
+from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, Publisher, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.png_fast import compile_decoder
@@ -125,6 +125,34 @@ class Consumers:
         self.watch.check()
         for consumer in gone & set(self.credit.limits):
             self.credit.acknowledge(consumer, last_scan)
+
+
+#: IMU samples in one message at most (a third of a second at 200 Hz)
+IMU_BATCH_MOST = 64
+
+
+class ImuBatch:
+    """The IMU samples that are due but not yet sent, published as one message.
+
+    Why: a replay at full speed has a scan's 50 samples at once, and one
+    message each cost more (in every process they pass) than the filter's
+    work on them. Only what is due at once is batched: the replay flushes
+    before it sleeps for the next sample's time and before each scan, so at
+    real time every sample goes out alone, when it is due.
+    """
+
+    def __init__(self, publisher: Publisher, most: int = IMU_BATCH_MOST) -> None:
+        self.publisher, self.most = publisher, most
+        self._pending: list[Imu] = []
+
+    def add(self, sample: Imu) -> None:
+        self._pending.append(sample)
+        if len(self._pending) >= self.most:
+            self.flush()
+
+    def flush(self) -> None:
+        self.publisher.put_batch(self._pending)
+        self._pending = []
 
 
 def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> tuple[Init, int, int, int] | None:
@@ -229,6 +257,7 @@ def run(
         started, paced_from, n_imu = time.monotonic(), None, 0
         source = ScanSource(reader, stored=stream.mode == "lossless")
         reads = source.reads([e for e in scans if e.seq > last_scan])
+        imu = ImuBatch(imu_pub)
         for event in events:
             if stop.is_set():
                 break
@@ -238,14 +267,16 @@ def run(
                 continue
             event_time = event.t if is_imu else event.time
             paced_from = event_time if paced_from is None else paced_from
-            if stream.rate > 0:
-                stop.wait(max(0.0, started + (event_time - paced_from) / stream.rate - time.monotonic()))
+            if stream.rate > 0 and (delay := started + (event_time - paced_from) / stream.rate - time.monotonic()) > 0:
+                imu.flush()  # nothing due waits while the replay sleeps
+                stop.wait(delay)
             if stream.mode == "lossless":
                 consumers.hold(stop, scan_pub.sent - 1)
             if is_imu:
-                imu_pub.put(Imu(event.seq, event.t, event.wz, event.ax, event.ay, event.radar_before))
+                imu.add(Imu(event.seq, event.t, event.wz, event.ax, event.ay, event.radar_before))
                 n_imu += 1
                 continue
+            imu.flush()  # the samples before a scan go before it
             while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):
                 consumers.hold(stop, scan_pub.sent - 1)
             message = source.message(event, next(reads), n_imu)
@@ -253,6 +284,7 @@ def run(
             scan_pub.put(message)
             bus.stats.set("scan_out", scan_pub.sent)
             bus.stats.set("imu_out", imu_pub.sent)
+        imu.flush()
         reads.close()
         interrupted = stop.is_set()
         elapsed_ms = int(1000 * (time.monotonic() - started))

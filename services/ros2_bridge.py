@@ -25,7 +25,7 @@ import time
 
 from fdrio.bus import Bus, BusSettings, ForeignPublisher, stop_on_signals
 from fdrio.config import FdrioConfig
-from fdrio.messages import Message, MessageError, Scan, decode
+from fdrio.messages import Message, MessageError, Scan, decode_all
 from fdrio.ros2.imu_input import ImuRelay
 from fdrio.ros2.rmw_zenoh import Endpoint, Node
 from fdrio.ros2.typesupport import IMU, ODOMETRY, TF_MESSAGE
@@ -86,15 +86,14 @@ def run(
         next_static = 0.0
         while not stop.is_set():
             item = inbox.get(0.05)
-            if item is not None:
-                message = _decode(item[1], bus)
+            for message in _decode(item[1], bus) if item is not None else ():
                 if isinstance(message, Scan):
                     relay.on_scan(message)
-                elif message is not None:
-                    for out in view.feed(message):
-                        ros.put(out)
-                        if out.topic == TF_STATIC_TOPIC:
-                            statics, next_static = out, time.monotonic() + static_period
+                    continue
+                for out in view.feed(message):
+                    ros.put(out)
+                    if out.topic == TF_STATIC_TOPIC:
+                        statics, next_static = out, time.monotonic() + static_period
             while not samples.empty():
                 imu = relay.relay(*samples.get())
                 if imu is not None:
@@ -112,9 +111,10 @@ def run(
     return 0  # a bridge runs until it is stopped: that is its normal end
 
 
-def _decode(payload: bytes, bus: Bus) -> Message | None:
+def _decode(payload: bytes, bus: Bus) -> list[Message]:
+    """The payload's messages (a batch's, in order); none, counted, when it is not valid."""
     try:
-        return decode(payload)
+        return decode_all(payload)
     except MessageError:
         bus.stats.add("rejected")
-        return None
+        return []

@@ -105,7 +105,7 @@ def raw_messages(mcaps: list[Path] | Path, *keys: str) -> list[m.Message]:
     for path in [mcaps] if isinstance(mcaps, Path) else mcaps:
         for logged in RunLogReader(path).messages(keys):
             try:
-                out.append(m.decode(logged.data, logged.topic))
+                out.extend(m.decode_all(logged.data, logged.topic))
             except m.MessageError:
                 continue
     return out

@@ -107,23 +107,59 @@ def test_view_rate_lets_every_radar_update_and_at_most_hz_imu_events_through() -
         ViewRate(-1.0)
 
 
-def test_viewer_channels_follow_the_view_rate_and_the_raw_channels_keep_every_event(tmp_path: Path) -> None:
-    path = tmp_path / "run.mcap"
-    memory = LatestValues()
+def _fused_events(n: int) -> list[tuple[m.State, m.Pose]]:
+    """100 Hz events, every 10th a radar update: (state, pose) of each."""
+    events = []
+    for i, pose in enumerate(_poses(n)):
+        source = "radar" if i % 10 == 7 else "imu"
+        state = m.State(i, pose.t, np.array([1.0, 0.0, 0.1 * i, 0.0, 0.0]), source, np.eye(5), 0.001)
+        events.append((state, m.Pose(i, pose.t, pose.x, pose.y, pose.yaw, source)))
+    return events
+
+
+def _viewer_channels(path: Path) -> dict[str, list[bytes]]:
+    topics = [POSE_TOPIC, TF_TOPIC, STATE_TOPIC, ODOM_TOPIC]
+    out: dict[str, list[bytes]] = {topic: [] for topic in topics}
+    for message in RunLogReader(path).messages(topics):
+        out[message.topic].append(message.data)
+    return out
+
+
+def _record_fused(path: Path, batch: int, memory: LatestValues | None = None) -> LogRecorder:
+    """A log of an init and 40 fused events, sent as the fusion sends them:
+    ``batch`` events' states in one message, then their poses."""
     recorder = LogRecorder(RunLogWriter(path), view_hz=20.0, memory=memory)
     recorder.record(KEYS.init, m.encode(_init()))
-    for i, pose in enumerate(_poses(40)):  # 100 Hz; every 10th is a radar update
-        source = "radar" if i % 10 == 7 else "imu"
-        state = m.State(i, pose.t, np.array([1.0, 0.0, 0.1, 0.0, 0.0]), source, np.eye(5), 0.001)
-        recorder.record(KEYS.state, m.encode(state))
-        recorder.record(KEYS.pose, m.encode(m.Pose(i, pose.t, pose.x, pose.y, pose.yaw, source)))
+    events = _fused_events(40)
+    for i in range(0, len(events), batch):
+        states, poses = zip(*events[i : i + batch])
+        recorder.record(KEYS.state, m.encode_batch(states))
+        recorder.record(KEYS.pose, m.encode_batch(poses))
     recorder.close()
+    return recorder
+
+
+@pytest.mark.parametrize("batch", [1, 10], ids=["one by one", "in batches"])
+def test_viewer_channels_follow_the_view_rate_and_the_raw_channels_keep_every_event(tmp_path: Path, batch: int) -> None:
+    path = tmp_path / "run.mcap"
+    memory = LatestValues()
+    recorder = _record_fused(path, batch, memory)
     topics = _topics(path)
-    assert topics[KEYS.state] == topics[KEYS.pose] == 40 and recorder.poses == 40
+    assert topics[KEYS.state] == topics[KEYS.pose] == 40 // batch and recorder.poses == 40
     # view: 0, 0.05, 0.07 (radar), 0.12, 0.17 (radar), 0.22, 0.27 (radar), 0.32, 0.37 (radar)
     assert topics[POSE_TOPIC] == topics[TF_TOPIC] == topics[STATE_TOPIC] == topics[ODOM_TOPIC] == 9
-    recalled = {key: m.decode(payload) for (key, _), payload in memory._values.items()}
+    assert recorder.ros.unpaired == 0  # every viewed pose found its event's state
+    recalled = {key: m.decode_all(payload)[-1] for (key, _), payload in memory._values.items()}
     assert recalled[KEYS.pose].seq == 39 and recalled[KEYS.init].sequence == "seq"  # the memory holds the newest
+    assert [p.seq for msg in RunLogReader(path).messages([KEYS.pose]) for p in m.decode_all(msg.data)] == list(range(40))
+
+
+def test_a_batch_gives_the_viewer_channels_of_its_messages_one_by_one(tmp_path: Path) -> None:
+    logs = {batch: tmp_path / f"batch{batch}.mcap" for batch in (1, 8)}
+    for batch, path in logs.items():
+        _record_fused(path, batch)
+    assert _viewer_channels(logs[8]) == _viewer_channels(logs[1])
+    np.testing.assert_array_equal(read_poses(logs[8]).x, read_poses(logs[1]).x)
 
 
 def _preview_image(path: Path) -> np.ndarray:

@@ -88,7 +88,7 @@ def test_odometry_in_odom_composed_with_map_to_odom_gives_the_offline_poses(demo
 
 
 def test_odometry_twist_is_the_filter_state_with_its_covariance(demo_run: dict[str, Path]) -> None:
-    every_state = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/state"])]
+    every_state = [s for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/state"]) for s in m.decode_all(msg.data)]
     odometry = _decoded(demo_run["mcap"], "/fdrio/odom")
     same = _nearest(np.array([s.t for s in every_state]), np.array([_stamp(o.header) for o in odometry]))
     states = [every_state[i] for i in same]
@@ -103,7 +103,7 @@ def test_odometry_twist_is_the_filter_state_with_its_covariance(demo_run: dict[s
 
 
 def test_imu_channel_carries_the_replayed_samples(demo_run: dict[str, Path]) -> None:
-    raw = [m.decode(msg.data) for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/imu"])]
+    raw = [s for msg in RunLogReader(demo_run["mcap"]).messages(["fdrio/demo/imu"]) for s in m.decode_all(msg.data)]
     imu = _decoded(demo_run["mcap"], "/imu")
     assert len(imu) == len(raw) > 100
     np.testing.assert_allclose([_stamp(i.header) for i in imu], [s.t for s in raw], rtol=0, atol=1e-6)

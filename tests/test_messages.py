@@ -125,3 +125,73 @@ def test_keys_live_under_the_vehicle_namespace() -> None:
 def test_final_eos_is_the_fusion_marker() -> None:
     assert m.is_final_eos(m.Eos(0, 0.0, m.FINAL_EOS_SOURCE, {}))
     assert not m.is_final_eos(m.Eos(0, 0.0, "replay", {}))
+
+
+# --- batches -----------------------------------------------------------------
+
+
+def _imu_run(n: int, first: int = 10) -> list[m.Imu]:
+    return [m.Imu(first + i, 1.6e9 + 0.005 * i, 0.01 * i, -0.2, 0.05, 2) for i in range(n)]
+
+
+def _batch_map(items: list) -> bytes:
+    return msgpack.packb({"schema": m.BATCH_SCHEMA, "version": m.SCHEMA_VERSION, "items": items}, use_bin_type=True)
+
+
+def _item_maps(messages: list[m.Message]) -> list[dict]:
+    return [msgpack.unpackb(m.encode(message), raw=False) for message in messages]
+
+
+@pytest.mark.parametrize("key, messages", [
+    ("imu", _imu_run(50)),
+    ("state", [m.State(i, 2.0 + i, np.arange(5, dtype=np.float64) + i, "imu", np.eye(5) * i, 1e-4, i, 3, 1.5) for i in range(3)]),
+    ("pose", [m.Pose(i, 2.0 + i, 10.0 + i, -3.0, 0.5, "imu" if i else "radar") for i in range(4)]),
+])
+def test_a_batch_round_trips_every_message_exactly(key: str, messages: list[m.Message]) -> None:
+    back = m.decode_all(m.encode_batch(messages), f"fdrio/car/{key}")
+    assert len(back) == len(messages)
+    for got, sent in zip(back, messages):
+        assert type(got) is type(sent)
+        for f in dataclasses.fields(sent):
+            assert np.array_equal(getattr(got, f.name), getattr(sent, f.name)), f.name
+
+
+def test_a_batch_of_one_is_the_plain_message_and_every_message_decodes_as_a_list() -> None:
+    sample = _imu_run(1)[0]
+    assert m.encode_batch([sample]) == m.encode(sample)
+    scan = m.decode_all(m.encode(EXAMPLES[1]))
+    assert len(scan) == 1 and isinstance(scan[0], m.Scan) and np.array_equal(scan[0].power, EXAMPLES[1].power)
+
+
+def test_decode_refuses_a_batch_saying_how_to_read_it() -> None:
+    with pytest.raises(m.MessageError, match="decode_all"):
+        m.decode(m.encode_batch(_imu_run(3)))
+
+
+@pytest.mark.parametrize("messages, reason", [
+    ([], "at least one"),
+    ([*_imu_run(2), m.Pose(20, 2.0, 1.0, 1.0, 0.0, "imu")], "one of"),
+    (_imu_run(2) + _imu_run(2), "increase"),
+    ([EXAMPLES[5], EXAMPLES[6]], "one of"),  # radar outputs travel one by one
+])
+def test_encode_batch_refuses_what_a_batch_cannot_hold(messages: list[m.Message], reason: str) -> None:
+    with pytest.raises(ValueError, match=reason):
+        m.encode_batch(messages)
+
+
+@pytest.mark.parametrize("payload, key, reason", [
+    (_batch_map(_item_maps(_imu_run(1))), None, "two or more"),
+    (_batch_map([]), None, "two or more"),
+    (_batch_map([1, 2]), None, "message maps"),
+    (msgpack.packb({"schema": m.BATCH_SCHEMA, "version": m.SCHEMA_VERSION, "items": "x"}), None, "list"),
+    (msgpack.packb({"schema": m.BATCH_SCHEMA, "version": m.SCHEMA_VERSION}), None, "items"),
+    (msgpack.packb({"schema": m.BATCH_SCHEMA, "version": m.SCHEMA_VERSION + 1, "items": []}), None, "version"),
+    (_batch_map(_item_maps(_imu_run(2)[::-1])), None, "do not increase"),
+    (_batch_map(_item_maps([*_imu_run(1), m.Pose(30, 2.0, 1.0, 1.0, 0.0, "imu")])), None, "one IMU-rate type"),
+    (_batch_map(_item_maps([EXAMPLES[5], EXAMPLES[6]])), None, "one IMU-rate type"),
+    (_batch_map(_item_maps(_imu_run(2))), "fdrio/car/pose", "not a message for key"),
+    (_batch_map([*_item_maps(_imu_run(1)), {**_item_maps(_imu_run(1, 11))[0], "wz": float("nan")}]), None, "finite"),
+])
+def test_a_bad_batch_raises_message_error_naming_the_problem(payload: bytes, key: str | None, reason: str) -> None:
+    with pytest.raises(m.MessageError, match=reason):
+        m.decode_all(payload, key)

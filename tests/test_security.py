@@ -253,7 +253,7 @@ def _log(mcap: Path) -> dict[str, list[m.Message]]:
     with open(mcap, "rb") as stream:
         for _, channel, message in mcap_reader.make_reader(stream, validate_crcs=True).iter_messages():
             if channel.message_encoding == "msgpack":
-                by_key.setdefault(channel.topic, []).append(m.decode(message.data))
+                by_key.setdefault(channel.topic, []).extend(m.decode_all(message.data))
     return by_key
 
 

@@ -1,12 +1,16 @@
 """The fusion service's order buffer: streams that arrive late and interleaved
-come out in the offline merged order; in live mode lost items never block it."""
+come out in the offline merged order; in live mode lost items never block it.
+And its output: what it fused at once leaves in bounded batches."""
 
 from __future__ import annotations
 
 import time
 
-from fdrio.messages import Imu, OdomRadar
+from fdrio.bus import Publisher, ServiceStats
+from fdrio.config import FdrioConfig
+from fdrio.messages import Imu, Init, Keys, OdomRadar, Pose, decode_all, encode, encode_batch
 from fdrio.pipeline.ordering import EventOrder, measurement_from
+from fdrio.services.fusion import FUSED_BATCH_MOST, _Fuser, _Publisher
 
 
 def _merged(n_scans: int, imu_per_scan: int) -> list[Imu | OdomRadar]:
@@ -80,3 +84,58 @@ def test_a_measurement_message_rebuilds_the_radar_measurement() -> None:
     assert (m.t, m.t_prev, m.vx, m.vy, m.wz, m.quality, m.accepted) == (1.75, 1.5, 5.0, 0.1, 0.02, 0.8, True)
     assert (m.registration.dx, m.registration.dy, m.registration.dyaw, m.registration.quality) == (1.25, 0.025, 0.005, 0.7)
     assert measurement_from(OdomRadar(0, 1.0, "none", 0)) is None
+
+
+class _Wire:
+    """Stands in for a zenoh publisher: keeps what was put."""
+
+    def __init__(self) -> None:
+        self.payloads: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.payloads.append(payload)
+
+
+class _Bus:
+    """What the fusion's publisher needs of a bus: keys, and publishers that keep their payloads."""
+
+    def __init__(self) -> None:
+        self.keys = Keys("v")
+        self.wires: dict[str, _Wire] = {}
+
+    def publisher(self, key: str) -> Publisher:
+        return Publisher(self.wires.setdefault(key, _Wire()))
+
+
+def _fused_payloads(batch: int) -> tuple[_Bus, list[Pose]]:
+    """A fuser fed an init and 4 s of a merged stream (scans at 4 Hz, IMU at
+    200 Hz), the IMU ``batch`` samples per message; the poses it sent."""
+    bus = _Bus()
+    fuser = _Fuser(FdrioConfig(), _Publisher(bus), ServiceStats())
+    t0 = 100.0
+    fuser.receive(bus.keys.init, encode(Init(0, t0, 0.0, 0.0, 0.0, "s", "boreas", 0.25, 16, 800)))
+    samples: list[Imu] = []
+    for k in range(16):
+        fuser.receive(bus.keys.odom_radar, encode(OdomRadar(k, t0 + 0.25 * k, "none", len(samples))))
+        fuser.apply_ready()
+        scan_samples = [Imu(len(samples) + i, t0 + 0.25 * k + 0.005 * (i + 1), 0.1, 0.5, 0.0, k + 1) for i in range(50)]
+        samples += scan_samples
+        for i in range(0, 50, batch):
+            fuser.receive(bus.keys.imu, encode_batch(scan_samples[i : i + batch]))
+            fuser.apply_ready()
+    fuser.apply_ready(flush=True)
+    poses = [p for payload in bus.wires[bus.keys.pose].payloads for p in decode_all(payload, bus.keys.pose)]
+    return bus, [p for p in poses if isinstance(p, Pose)]
+
+
+def test_the_fusion_sends_what_it_fused_at_once_as_bounded_batches_with_the_same_poses() -> None:
+    one_by_one_bus, one_by_one = _fused_payloads(1)
+    batched_bus, batched = _fused_payloads(50)
+    assert len(one_by_one_bus.wires[one_by_one_bus.keys.pose].payloads) == len(one_by_one) == 16 + 800
+    pose_payloads = batched_bus.wires[batched_bus.keys.pose].payloads
+    assert 16 < len(pose_payloads) < len(batched) / 10  # batches, not one message per event
+    assert all(len(decode_all(p)) <= FUSED_BATCH_MOST for p in pose_payloads)
+    assert [p.seq for p in batched] == list(range(len(one_by_one)))
+    assert batched == one_by_one  # the same events, fused the same
+    states = [s for p in batched_bus.wires[batched_bus.keys.state].payloads for s in decode_all(p)]
+    assert [s.seq for s in states] == [p.seq for p in batched] and [s.t for s in states] == [p.t for p in batched]

@@ -26,7 +26,7 @@ from fdrio.datasets.registry import open_sequence, writer_for
 from fdrio.pipeline import run_offline
 from fdrio.presets import DEFAULT_PRESET
 from fdrio.cli.service import SERVICES
-from fdrio.mcaplog import read_poses
+from fdrio.mcaplog import read_poses, summarize
 from fdrio.services import fusion, radar_odometry
 from fdrio.services.launcher import launch
 from mcap import reader as mcap_reader  # a dependency, not optional: a failed import must fail the tests
@@ -113,7 +113,7 @@ def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _raw_messages(mcap: Path, *keys: str) -> list[m.Message]:
     with open(mcap, "rb") as f:
         reader = mcap_reader.make_reader(f, validate_crcs=True)
-        return [m.decode(msg.data) for _, channel, msg in reader.iter_messages(topics=list(keys))]
+        return [one for _, channel, msg in reader.iter_messages(topics=list(keys)) for one in m.decode_all(msg.data)]
 
 
 def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
@@ -145,6 +145,10 @@ def test_streamed_run_equals_the_offline_run(
     assert n_scans >= 10 and [s.seq for s in odom] == list(range(n_scans))
     assert [s.seq for s in imu] == list(range(offline.n_imu))
     assert [p.seq for p in poses] == list(range(offline.n_scans + offline.n_imu))
+    # as fast as the consumers take it, the IMU-rate streams travel in batches
+    records = {topic: c["count"] for topic, c in summarize(result.mcap)["channels"].items()}
+    assert records[keys.imu] <= n_scans + 1 + offline.n_imu // 64 < len(imu)  # one before each scan, at most 64 samples each
+    assert records[keys.pose] < len(poses) / 4 and records[keys.state] == records[keys.pose]
     assert sum(o.kind == "measurement" for o in odom) == len(offline.measurements) == n_scans - 1
     # the default preset turns the pairs by the gyro, the first and the last
     # pair too (the IMU is clipped to the radar span: the rate is held there)

@@ -2,7 +2,8 @@
 
 Why one stateful translator: the ``odom`` frame is fixed by the run's initial
 pose, and an ``Odometry`` pairs a pose with the filter state of the same
-event (the fusion service publishes the state, then the pose). The MCAP
+event (the fusion service publishes the state, then the pose; or a batch of
+states, then the batch of their poses). The MCAP
 logger and the ROS 2 bridge both feed their bus messages through a
 :class:`RosView` and write or publish what comes out, so a log and a live
 ROS 2 graph carry the same messages.
@@ -15,6 +16,7 @@ run), ``/tf`` (``odom -> base_link`` at every pose), the odometry topic
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from ..messages import Imu, Init, Message, Pose, State
@@ -26,6 +28,8 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 ODOM_TOPIC = "/fdrio/odom"
 IMU_TOPIC = "/imu"
+#: filter states held for the poses of their events (more than a fusion's batch)
+STATES_WAITING = 256
 
 
 @dataclass(frozen=True)
@@ -51,7 +55,8 @@ class RosView:
         self.odom_topic = odom_topic
         self.imu_topic = imu_topic
         self.frame: OdomFrame | None = None
-        self._state: State | None = None
+        #: states waiting for the pose of their event, oldest first
+        self._states: deque[State] = deque(maxlen=STATES_WAITING)
         #: poses that found no filter state of their event (no Odometry for them)
         self.unpaired = 0
 
@@ -61,7 +66,7 @@ class RosView:
             self.frame = OdomFrame((message.x, message.y, message.yaw))
             return [self._statics(self.frame, radar_mount(message.format_name), message.t)]
         if isinstance(message, State):
-            self._state = message
+            self._states.append(message)
             return []
         if isinstance(message, Pose):
             return self._pose(message)
@@ -90,14 +95,21 @@ class RosView:
             out.append(self._statics(frame, None, message.t))
         pose = frame.to_odom(world)
         out.append(self._out(TF_TOPIC, TF_MESSAGE, message.t, ros.tf_message(message.t, [ros.base_link_transform(pose)])))
-        state = self._state
-        if state is None or state.t != message.t:
+        state = self._state_at(message.t)
+        if state is None:
             self.unpaired += 1
             return out
         covariance = state.covariance[:3, :3] if state.covariance.size else state.covariance
         odometry = ros.odometry(message.t, pose, tuple(state.state[:3]), covariance)
         out.append(self._out(self.odom_topic, ODOMETRY, message.t, odometry))
         return out
+
+    def _state_at(self, t: float) -> State | None:
+        """The waiting state of the event at ``t`` (taken), forgetting the
+        older ones: events come in time order, so theirs will never come."""
+        while self._states and self._states[0].t < t:
+            self._states.popleft()
+        return self._states.popleft() if self._states and self._states[0].t == t else None
 
     @staticmethod
     def _out(topic: str, typename: str, t: float, message: object) -> RosOutput:

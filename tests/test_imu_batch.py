@@ -1,0 +1,55 @@
+"""The replay's IMU batching: what is due at once travels in one message, in order, every sample once."""
+
+from __future__ import annotations
+
+from fdrio import messages as m
+from fdrio.bus import Publisher
+from fdrio.services.replay import IMU_BATCH_MOST, ImuBatch
+
+
+class _Wire:
+    """Stands in for a zenoh publisher: keeps what was put."""
+
+    def __init__(self) -> None:
+        self.payloads: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.payloads.append(payload)
+
+
+def _samples(n: int, first: int = 0) -> list[m.Imu]:
+    return [m.Imu(first + i, 100.0 + 0.005 * (first + i), 0.1, 0.0, 0.0, 0) for i in range(n)]
+
+
+def test_samples_wait_for_the_flush_and_leave_as_one_message() -> None:
+    wire = _Wire()
+    publisher = Publisher(wire)
+    batch = ImuBatch(publisher)
+    for sample in _samples(3):
+        batch.add(sample)
+    assert wire.payloads == []  # due at once: held until the replay would wait or send a scan
+    batch.flush()
+    batch.flush()  # nothing pending: nothing sent
+    assert len(wire.payloads) == 1 and publisher.sent == 3
+    assert [s.seq for s in m.decode_all(wire.payloads[0], "fdrio/v/imu")] == [0, 1, 2]
+
+
+def test_a_long_run_of_due_samples_is_cut_into_bounded_messages() -> None:
+    wire = _Wire()
+    publisher = Publisher(wire)
+    batch = ImuBatch(publisher)
+    n = 2 * IMU_BATCH_MOST + 5
+    for sample in _samples(n):
+        batch.add(sample)
+    batch.flush()
+    sizes = [len(m.decode_all(p)) for p in wire.payloads]
+    assert sizes == [IMU_BATCH_MOST, IMU_BATCH_MOST, 5] and publisher.sent == n
+    assert [s.seq for p in wire.payloads for s in m.decode_all(p)] == list(range(n))
+
+
+def test_a_sample_flushed_alone_is_a_plain_imu_message() -> None:
+    wire = _Wire()
+    batch = ImuBatch(Publisher(wire))
+    batch.add(_samples(1, 7)[0])
+    batch.flush()
+    assert m.decode(wire.payloads[0]) == _samples(1, 7)[0]  # at real time nothing changes on the wire
