@@ -21,6 +21,7 @@ Results are handed back in dispatch order, whatever order the workers finish in.
 
 from __future__ import annotations
 
+import fcntl
 import multiprocessing
 import queue
 import time
@@ -162,6 +163,30 @@ def _serve(config: RadarConfig, tasks: Any, results: Any, ready: Any) -> None:
             results.put(result)
 
 
+#: the pipe buffer a scan's task queue asks for (Linux caps it at
+#: /proc/sys/fs/pipe-max-size, 1 MiB by default): about one stored scan
+TASK_PIPE_BYTES = 1 << 20
+
+
+def widen_pipe(tasks: Any, size: int = TASK_PIPE_BYTES) -> bool:
+    """Give a multiprocessing queue's pipe a buffer of ``size`` bytes (False
+    where the system refuses or has no such call: the queue works as it is).
+
+    Why: a scan is about 1 MB and a pipe holds 64 KiB by default, so every
+    scan crossed in 16 rounds of write, wake-up and read. Measured here, 300
+    MB through a spawn Queue: 2.4 ms of the sender's CPU and 3.3 of the
+    receiver's per MB, against 1.4 and 1.9 with a 1 MiB pipe. The queue's
+    pipe is its private ``_writer`` (CPython's since 2.6); without it nothing changes."""
+    writer = getattr(tasks, "_writer", None)
+    if writer is None or not hasattr(fcntl, "F_SETPIPE_SZ"):
+        return False
+    try:
+        fcntl.fcntl(writer.fileno(), fcntl.F_SETPIPE_SZ, size)
+    except OSError:  # above pipe-max-size for an unprivileged process, or not a pipe
+        return False
+    return True
+
+
 class StreamRegistrar:
     """Dispatches scan messages to worker processes in runs and hands the
     results back in dispatch order."""
@@ -175,6 +200,8 @@ class StreamRegistrar:
         context = multiprocessing.get_context("spawn")
         self._results: Any = context.Queue()
         self._tasks = [context.Queue() for _ in range(workers)]
+        for tasks in self._tasks:
+            widen_pipe(tasks)
         self._ready = [context.Event() for _ in range(workers)]
         self._processes = [
             context.Process(target=_serve, args=(config, q, self._results, ready), daemon=True)
