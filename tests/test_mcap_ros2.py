@@ -20,6 +20,8 @@ from fdrio import messages as m
 from fdrio.evaluation.formats import read_trajectory
 from fdrio.mcaplog import RunLogReader, read_poses
 from fdrio.ros2.frames import OdomFrame
+from fdrio.ros2.messages import imu_cdr
+from fdrio.ros2.typesupport import message_class, serialize
 
 ROS_TOPICS = {
     "/fdrio/odom": "nav_msgs/msg/Odometry",
@@ -110,3 +112,26 @@ def test_imu_channel_carries_the_replayed_samples(demo_run: dict[str, Path]) -> 
     np.testing.assert_array_equal([[i.angular_velocity.z, i.linear_acceleration.x, i.linear_acceleration.y] for i in imu],
                                   [[s.wz, s.ax, s.ay] for s in raw])
     assert {i.header.frame_id for i in imu} == {"base_link"} and imu[0].orientation_covariance[0] == -1.0
+
+
+def _general_imu(t: float, wz: float, ax: float, ay: float, frame: str) -> bytes:
+    """The README's Imu of one sample, built and serialized by rosbags."""
+    vector, stamp = message_class("geometry_msgs/msg/Vector3"), message_class("builtin_interfaces/msg/Time")
+    sec = int(t)
+    orientation_covariance = np.zeros(9)
+    orientation_covariance[0] = -1.0  # orientation not given
+    return serialize(message_class("sensor_msgs/msg/Imu")(
+        header=message_class("std_msgs/msg/Header")(stamp=stamp(sec=sec, nanosec=round((t - sec) * 1e9)), frame_id=frame),
+        orientation=message_class("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0, w=1.0),
+        orientation_covariance=orientation_covariance,
+        angular_velocity=vector(x=0.0, y=0.0, z=wz), angular_velocity_covariance=np.zeros(9),
+        linear_acceleration=vector(x=ax, y=ay, z=0.0), linear_acceleration_covariance=np.zeros(9),
+    ))
+
+
+@pytest.mark.parametrize("frame", ["base_link", "", "a", "abc", "abcdefg", "abcdefgh", "imu_link_9"])
+def test_the_direct_imu_serializer_writes_the_general_serializers_bytes(frame: str) -> None:
+    rng = np.random.default_rng(len(frame))
+    # whole microseconds: time_parts and this reference then agree on the nanoseconds exactly
+    for t, wz, ax, ay in zip(1.6e9 + np.round(rng.uniform(0, 1e6, 20), 6), *rng.uniform(-5, 5, (3, 20))):
+        assert imu_cdr(float(t), wz, ax, ay, frame) == _general_imu(float(t), wz, ax, ay, frame)

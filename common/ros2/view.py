@@ -71,7 +71,7 @@ class RosView:
         if isinstance(message, Pose):
             return self._pose(message)
         if isinstance(message, Imu) and self.imu_topic is not None:
-            return [self._out(self.imu_topic, IMU, message.t, ros.imu(message.t, message.wz, message.ax, message.ay))]
+            return [RosOutput(self.imu_topic, IMU, message.t, ros.imu_cdr(message.t, message.wz, message.ax, message.ay))]
         return []
 
     def odom_pose(self, message: Pose) -> Pose2 | None:
