@@ -155,6 +155,28 @@ class ImuBatch:
         self._pending = []
 
 
+def _time_of(event: ImuEvent | ScanEvent) -> float:
+    """The sensor time an event is paced by (a scan's: its place in the merged order)."""
+    return event.t if isinstance(event, ImuEvent) else event.time
+
+
+class Pacing:
+    """When each event is due: ``rate`` x real time from the first event
+    asked about (a restarted replay paces from where it goes on); 0: at once."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self._start: tuple[float, float] | None = None  # (wall clock, sensor time) of the first event
+
+    def delay(self, t: float) -> float:
+        """Seconds until the event at sensor time ``t`` is due (<= 0: due)."""
+        if self.rate <= 0:
+            return 0.0
+        if self._start is None:
+            self._start = (time.monotonic(), t)
+        return self._start[0] + (t - self._start[1]) / self.rate - time.monotonic()
+
+
 def _resume_after(bus: Bus, reader: SequenceReader, t0: float, n_scans: int) -> tuple[Init, int, int, int] | None:
     """Where a restarted replay goes on: (the run's init, the last scan and
     IMU sample the bus has seen, the last scan answered), or None for a
@@ -254,20 +276,19 @@ def run(
         bus.stats.state = "running"
         if resumed is None:
             init_pub.put(init)
-        started, paced_from, n_imu = time.monotonic(), None, 0
+        started, n_imu = time.monotonic(), 0
+        pacing = Pacing(stream.rate)
         source = ScanSource(reader, stored=stream.mode == "lossless")
         reads = source.reads([e for e in scans if e.seq > last_scan])
         imu = ImuBatch(imu_pub)
-        for event in events:
+        for i, event in enumerate(events):
             if stop.is_set():
                 break
             is_imu = isinstance(event, ImuEvent)
             if event.seq <= (last_imu if is_imu else last_scan):  # the previous life published it
                 n_imu += is_imu
                 continue
-            event_time = event.t if is_imu else event.time
-            paced_from = event_time if paced_from is None else paced_from
-            if stream.rate > 0 and (delay := started + (event_time - paced_from) / stream.rate - time.monotonic()) > 0:
+            if (delay := pacing.delay(_time_of(event))) > 0:
                 imu.flush()  # nothing due waits while the replay sleeps
                 stop.wait(delay)
             if stream.mode == "lossless":
@@ -275,6 +296,8 @@ def run(
             if is_imu:
                 imu.add(Imu(event.seq, event.t, event.wz, event.ax, event.ay, event.radar_before))
                 n_imu += 1
+                if i + 1 < len(events) and pacing.delay(_time_of(events[i + 1])) > 0:
+                    imu.flush()  # the next event is not due yet: this sample goes now, not when the replay wakes
                 continue
             imu.flush()  # the samples before a scan go before it
             while stream.mode == "lossless" and not credit.wait(event.seq, stop, consumers.watch.gone):

@@ -1,10 +1,10 @@
-"""The replay's IMU batching: what is due at once travels in one message, in order, every sample once."""
+"""The replay's IMU batching (what is due at once travels in one message, in order, every sample once) and its pacing."""
 
 from __future__ import annotations
 
 from fdrio import messages as m
 from fdrio.bus import Publisher
-from fdrio.services.replay import IMU_BATCH_MOST, ImuBatch
+from fdrio.services.replay import IMU_BATCH_MOST, ImuBatch, Pacing
 
 
 class _Wire:
@@ -53,3 +53,10 @@ def test_a_sample_flushed_alone_is_a_plain_imu_message() -> None:
     batch.add(_samples(1, 7)[0])
     batch.flush()
     assert m.decode(wire.payloads[0]) == _samples(1, 7)[0]  # at real time nothing changes on the wire
+
+
+def test_pacing_is_real_time_times_the_rate_from_the_first_event_and_at_once_for_rate_0() -> None:
+    assert Pacing(0.0).delay(5.0) == 0.0 and Pacing(0.0).delay(1e9) == 0.0
+    pacing = Pacing(2.0)
+    assert abs(pacing.delay(100.0)) < 0.05  # the first event is due now
+    assert 0.45 < pacing.delay(101.0) <= 0.5  # one sensor second later, at 2 x: half a second from the start
