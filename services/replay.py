@@ -4,7 +4,8 @@ It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
 uses), reads each scan file a few ahead, in threads (:class:`ScanSource`:
 forwarded as stored in lossless mode, decoded in live mode), and publishes
 the initial pose, the scans and the IMU samples (those due at once in one
-message: :class:`ImuBatch`), then an end-of-stream marker with the counts. Pacing: real time (``stream.rate = 1``), k x real
+message: :class:`ImuBatch`), then an end-of-stream marker with the counts.
+Pacing (:class:`Pacing`): real time (``stream.rate = 1``), k x real
 time, or as fast as the consumers take it (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
 odometry's messages are the acknowledgements), so memory stays bounded however
