@@ -222,6 +222,39 @@ class Publisher:
         self.sent += messages
 
 
+#: messages in one batch at most: bounded payloads (a third of a second at 200 Hz)
+BATCH_MOST = 64
+
+
+class Batcher:
+    """Messages of an IMU-rate key held until :meth:`flush`, then published
+    as one payload (:meth:`Publisher.put_batch`), at most ``most`` each.
+
+    Why: a sender that has many messages at once (a replay at full speed,
+    a fusion releasing a backlog) pays the per-message cost of every process
+    downstream once per batch; the sender flushes whenever it would wait, so
+    at real time each message still leaves alone, when it is made.
+    """
+
+    def __init__(self, publisher: Publisher, most: int = BATCH_MOST) -> None:
+        self.publisher, self.most = publisher, most
+        self._pending: list[Message] = []
+
+    @property
+    def next_seq(self) -> int:
+        """The sequence number of the next message: those published and those held."""
+        return self.publisher.sent + len(self._pending)
+
+    def add(self, message: Message) -> None:
+        self._pending.append(message)
+        if len(self._pending) >= self.most:
+            self.flush()
+
+    def flush(self) -> None:
+        self.publisher.put_batch(self._pending)
+        self._pending = []
+
+
 class ForeignPublisher:
     """Puts another protocol's samples (payload plus attachment) on one key.
 

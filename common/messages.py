@@ -28,8 +28,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import msgpack
@@ -348,11 +348,8 @@ def encode_batch(messages: Sequence[Message]) -> bytes:
         raise ValueError("a batch needs at least one message")
     if len(messages) == 1:
         return encode(messages[0])
-    kind = type(messages[0])
-    if kind not in BATCHABLE or any(type(m) is not kind for m in messages):
-        raise ValueError(f"a batch holds messages of one of {[c.SCHEMA for c in BATCHABLE]}, got {sorted({m.SCHEMA for m in messages})}")
-    if any(b.seq <= a.seq for a, b in zip(messages, messages[1:])):
-        raise ValueError(f"{kind.SCHEMA} batch: sequence numbers must increase")
+    if (problem := _batch_problem(messages)) is not None:
+        raise ValueError(problem)
     items = [_message_map(m) for m in messages]
     return msgpack.packb({"schema": BATCH_SCHEMA, "version": SCHEMA_VERSION, "items": items}, use_bin_type=True)
 
@@ -490,12 +487,21 @@ def decode_all(payload: bytes, key: str | None = None) -> list[Message]:
     if not isinstance(items, list) or len(items) < 2 or not all(isinstance(item, dict) for item in items):
         raise MessageError(f"{BATCH_SCHEMA}: items must be a list of two or more message maps")
     messages = [_message_of(item, key) for item in items]
-    kind = type(messages[0])
-    if kind not in BATCHABLE or any(type(m) is not kind for m in messages):
-        raise MessageError(f"{BATCH_SCHEMA}: items of {sorted({m.SCHEMA for m in messages})}, a batch holds one IMU-rate type")
-    if any(b.seq <= a.seq for a, b in zip(messages, messages[1:])):
-        raise MessageError(f"{BATCH_SCHEMA}: {kind.SCHEMA} sequence numbers do not increase")
+    if (problem := _batch_problem(messages)) is not None:
+        raise MessageError(problem)
     return messages
+
+
+def _batch_problem(messages: Sequence[Message]) -> str | None:
+    """What makes these messages no batch (None: they are one), for the
+    sender (:func:`encode_batch`) and the receiver (:func:`decode_all`) alike."""
+    kinds = {type(m) for m in messages}
+    if len(kinds) != 1 or not kinds <= set(BATCHABLE):
+        return (f"{BATCH_SCHEMA}: holds messages of one IMU-rate type ({', '.join(c.SCHEMA for c in BATCHABLE)}), "
+                f"got {sorted({m.SCHEMA for m in messages})}")
+    if any(b.seq <= a.seq for a, b in zip(messages, messages[1:])):
+        return f"{BATCH_SCHEMA}: {messages[0].SCHEMA} sequence numbers do not increase"
+    return None
 
 
 def _message_of(raw: dict[Any, Any], key: str | None) -> Message:

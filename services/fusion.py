@@ -28,18 +28,13 @@ import time
 
 import numpy as np
 
-from fdrio.bus import Bus, BusSettings, ServiceStats, peer_limit, stop_on_signals
+from fdrio.bus import Batcher, Bus, BusSettings, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.fusion.kf import FusionFilter, warm_up
 from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Pose, State, Status, decode_all
 from fdrio.pipeline import FusedState, Fusion, ImuEvent
 from fdrio.pipeline.gaps import Gap, SequenceGaps
 from fdrio.pipeline.ordering import EventOrder, measurement_from
-
-
-#: events in one batch at most: bounded messages, however many events one
-#: radar output releases at once (a lossless run's backlog)
-FUSED_BATCH_MOST = 64
 
 
 class _Publisher:
@@ -50,8 +45,8 @@ class _Publisher:
     def __init__(self, bus: Bus) -> None:
         self.state = bus.publisher(bus.keys.state)
         self.pose = bus.publisher(bus.keys.pose)
-        self._states: list[State] = []
-        self._poses: list[Pose] = []
+        # added in step, so both flush at the same events
+        self._states, self._poses = Batcher(self.state), Batcher(self.pose)
 
     def put(self, fused: FusedState | None, kf: FusionFilter | None, imu: SequenceGaps, radar: SequenceGaps) -> None:
         """``kf``: the filter right after the event, for the state's covariance and gyro bias;
@@ -59,18 +54,15 @@ class _Publisher:
         if fused is None:
             return
         covariance, bias = (kf.covariance, kf.gyro_bias) if kf is not None else (np.zeros((0, 0)), 0.0)
-        self._states.append(State(
-            self.state.sent + len(self._states), fused.t, fused.state, fused.source, covariance, bias,
+        self._states.add(State(
+            self._states.next_seq, fused.t, fused.state, fused.source, covariance, bias,
             imu.last_seq, radar.last_seq, radar.last_t or 0.0,
         ))
-        self._poses.append(Pose(self.pose.sent + len(self._poses), fused.t, *fused.pose, fused.source))
-        if len(self._poses) >= FUSED_BATCH_MOST:
-            self.flush()
+        self._poses.add(Pose(self._poses.next_seq, fused.t, *fused.pose, fused.source))
 
     def flush(self) -> None:
-        self.state.put_batch(self._states)
-        self.pose.put_batch(self._poses)
-        self._states, self._poses = [], []
+        self._states.flush()
+        self._poses.flush()
 
 
 #: the services whose end-of-stream markers end the fusion's input

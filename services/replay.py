@@ -4,7 +4,7 @@ It iterates :func:`fdrio.pipeline.sensor_events` (the same merge ``fdrio run``
 uses), reads each scan file a few ahead, in threads (:class:`ScanSource`:
 forwarded as stored in lossless mode, decoded in live mode), and publishes
 the initial pose, the scans and the IMU samples (those due at once in one
-message: :class:`ImuBatch`), then an end-of-stream marker with the counts.
+message: :class:`fdrio.bus.Batcher`), then an end-of-stream marker with the counts.
 Pacing (:class:`Pacing`): real time (``stream.rate = 1``), k x real
 time, or as fast as the consumers take it (``0``). In lossless mode it first waits for its consumers' liveliness tokens,
 and keeps at most a window of scans ahead of the odometry's outputs (the
@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from fdrio.bus import Bus, BusError, BusSettings, PeerWatch, Publisher, ServiceStats, peer_limit, stop_on_signals
+from fdrio.bus import Batcher, Bus, BusError, BusSettings, PeerWatch, ServiceStats, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan, SequenceReader
 from fdrio.datasets.png_fast import compile_decoder
@@ -126,34 +126,6 @@ class Consumers:
         self.watch.check()
         for consumer in gone & set(self.credit.limits):
             self.credit.acknowledge(consumer, last_scan)
-
-
-#: IMU samples in one message at most (a third of a second at 200 Hz)
-IMU_BATCH_MOST = 64
-
-
-class ImuBatch:
-    """The IMU samples that are due but not yet sent, published as one message.
-
-    Why: a replay at full speed has a scan's 50 samples at once, and one
-    message each cost more (in every process they pass) than the filter's
-    work on them. Only what is due at once is batched: the replay flushes
-    before it sleeps for the next sample's time and before each scan, so at
-    real time every sample goes out alone, when it is due.
-    """
-
-    def __init__(self, publisher: Publisher, most: int = IMU_BATCH_MOST) -> None:
-        self.publisher, self.most = publisher, most
-        self._pending: list[Imu] = []
-
-    def add(self, sample: Imu) -> None:
-        self._pending.append(sample)
-        if len(self._pending) >= self.most:
-            self.flush()
-
-    def flush(self) -> None:
-        self.publisher.put_batch(self._pending)
-        self._pending = []
 
 
 def _time_of(event: ImuEvent | ScanEvent) -> float:
@@ -281,7 +253,7 @@ def run(
         pacing = Pacing(stream.rate)
         source = ScanSource(reader, stored=stream.mode == "lossless")
         reads = source.reads([e for e in scans if e.seq > last_scan])
-        imu = ImuBatch(imu_pub)
+        imu = Batcher(imu_pub)  # flushed before every wait and every scan: only what is due at once
         for i, event in enumerate(events):
             if stop.is_set():
                 break

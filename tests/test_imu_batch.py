@@ -1,10 +1,10 @@
-"""The replay's IMU batching (what is due at once travels in one message, in order, every sample once) and its pacing."""
+"""Batching at the sender (fdrio.bus.Batcher: the replay's IMU samples, the fusion's outputs): what is held goes as one message, in order, every message once; and the replay's pacing."""
 
 from __future__ import annotations
 
 from fdrio import messages as m
-from fdrio.bus import Publisher
-from fdrio.services.replay import IMU_BATCH_MOST, ImuBatch, Pacing
+from fdrio.bus import BATCH_MOST, Batcher, Publisher
+from fdrio.services.replay import Pacing
 
 
 class _Wire:
@@ -24,32 +24,32 @@ def _samples(n: int, first: int = 0) -> list[m.Imu]:
 def test_samples_wait_for_the_flush_and_leave_as_one_message() -> None:
     wire = _Wire()
     publisher = Publisher(wire)
-    batch = ImuBatch(publisher)
+    batch = Batcher(publisher)
     for sample in _samples(3):
         batch.add(sample)
     assert wire.payloads == []  # due at once: held until the replay would wait or send a scan
     batch.flush()
     batch.flush()  # nothing pending: nothing sent
-    assert len(wire.payloads) == 1 and publisher.sent == 3
+    assert len(wire.payloads) == 1 and publisher.sent == 3 and batch.next_seq == 3
     assert [s.seq for s in m.decode_all(wire.payloads[0], "fdrio/v/imu")] == [0, 1, 2]
 
 
 def test_a_long_run_of_due_samples_is_cut_into_bounded_messages() -> None:
     wire = _Wire()
     publisher = Publisher(wire)
-    batch = ImuBatch(publisher)
-    n = 2 * IMU_BATCH_MOST + 5
+    batch = Batcher(publisher)
+    n = 2 * BATCH_MOST + 5
     for sample in _samples(n):
         batch.add(sample)
     batch.flush()
     sizes = [len(m.decode_all(p)) for p in wire.payloads]
-    assert sizes == [IMU_BATCH_MOST, IMU_BATCH_MOST, 5] and publisher.sent == n
+    assert sizes == [BATCH_MOST, BATCH_MOST, 5] and publisher.sent == n
     assert [s.seq for p in wire.payloads for s in m.decode_all(p)] == list(range(n))
 
 
 def test_a_sample_flushed_alone_is_a_plain_imu_message() -> None:
     wire = _Wire()
-    batch = ImuBatch(Publisher(wire))
+    batch = Batcher(Publisher(wire))
     batch.add(_samples(1, 7)[0])
     batch.flush()
     assert m.decode(wire.payloads[0]) == _samples(1, 7)[0]  # at real time nothing changes on the wire

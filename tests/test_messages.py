@@ -170,9 +170,9 @@ def test_decode_refuses_a_batch_saying_how_to_read_it() -> None:
 
 @pytest.mark.parametrize("messages, reason", [
     ([], "at least one"),
-    ([*_imu_run(2), m.Pose(20, 2.0, 1.0, 1.0, 0.0, "imu")], "one of"),
-    (_imu_run(2) + _imu_run(2), "increase"),
-    ([EXAMPLES[5], EXAMPLES[6]], "one of"),  # radar outputs travel one by one
+    ([*_imu_run(2), m.Pose(20, 2.0, 1.0, 1.0, 0.0, "imu")], "one IMU-rate type"),
+    (_imu_run(2) + _imu_run(2), "do not increase"),
+    ([EXAMPLES[5], EXAMPLES[6]], "one IMU-rate type"),  # radar outputs travel one by one
 ])
 def test_encode_batch_refuses_what_a_batch_cannot_hold(messages: list[m.Message], reason: str) -> None:
     with pytest.raises(ValueError, match=reason):

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import time
 
-from fdrio.bus import Publisher, ServiceStats
+from fdrio.bus import BATCH_MOST, Publisher, ServiceStats
 from fdrio.config import FdrioConfig
 from fdrio.messages import Imu, Init, Keys, OdomRadar, Pose, decode_all, encode, encode_batch
 from fdrio.pipeline.ordering import EventOrder, measurement_from
-from fdrio.services.fusion import FUSED_BATCH_MOST, _Fuser, _Publisher
+from fdrio.services.fusion import _Fuser, _Publisher
 
 
 def _merged(n_scans: int, imu_per_scan: int) -> list[Imu | OdomRadar]:
@@ -134,7 +134,7 @@ def test_the_fusion_sends_what_it_fused_at_once_as_bounded_batches_with_the_same
     assert len(one_by_one_bus.wires[one_by_one_bus.keys.pose].payloads) == len(one_by_one) == 16 + 800
     pose_payloads = batched_bus.wires[batched_bus.keys.pose].payloads
     assert 16 < len(pose_payloads) < len(batched) / 10  # batches, not one message per event
-    assert all(len(decode_all(p)) <= FUSED_BATCH_MOST for p in pose_payloads)
+    assert all(len(decode_all(p)) <= BATCH_MOST for p in pose_payloads)
     assert [p.seq for p in batched] == list(range(len(one_by_one)))
     assert batched == one_by_one  # the same events, fused the same
     states = [s for p in batched_bus.wires[batched_bus.keys.state].payloads for s in decode_all(p)]
