@@ -48,9 +48,20 @@ STREAM_RUN_LENGTH = HEADING_BLOCK
 
 
 def credit_window(workers: int, run_length: int = STREAM_RUN_LENGTH) -> int:
-    """Unanswered scans a lossless sender should allow so that every worker
-    has a run to register while the earlier runs' results go out."""
-    return 2 * max(1, workers) * run_length
+    """Unanswered scans a lossless sender should allow: four runs per worker
+    (one registering, three queued behind it).
+
+    Why four and not the two that keep every worker fed in a steady state: on
+    a small computer the services and the workers share the cores, and a
+    worker the scheduler leaves out for a while holds the results of the
+    other worker's runs back (they are handed back in order). With two runs
+    each, the replay then waited, the fusion and the logger ran dry and a
+    core idled: ``fdrio up --rate 0`` on the 2-core machine kept 1.71 to 1.77
+    of its cores busy with two, 1.88 to 1.93 with four (five alternating
+    pairs; the scans per second in README's Speed). The price is
+    memory: up to ``window`` stored scans (about 1 MB each) queued at the
+    odometry."""
+    return 4 * max(1, workers) * run_length
 
 
 @dataclass(frozen=True)
