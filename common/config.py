@@ -222,11 +222,11 @@ class StreamConfig:
     #: often (wall clock, seconds), so a power cut loses at most this much of
     #: the log; 0 = only when a chunk fills (1 MB or 1 s of sensor time)
     fsync_seconds: float = 2.0
-    #: MCAP chunk compression: "auto", "lz4", "zstd" or "none". "auto" is lz4 in
-    #: lossless mode, where the scans are logged as their PNGs and zstd's chunks
-    #: come out only 0.7 % smaller for 2.5 times lz4's CPU (about 2 ms of the
-    #: logger's per scan), and zstd in live mode, where the scans are decoded
-    #: sweeps that zstd packs into 40 % fewer bytes than lz4
+    #: MCAP chunk compression: "auto", "lz4", "zstd" or "none". "auto" is none in
+    #: lossless mode, where the scans are logged as their PNGs, which no chunk
+    #: compression shrinks (lz4 takes 5 % off such a log for about 2 ms of the
+    #: logger's CPU per scan), and zstd in live mode, where the scans are
+    #: decoded sweeps that zstd packs into 40 % fewer bytes than lz4
     mcap_compression: str = "auto"
     #: the logger writes the fused state and pose to the viewer channels (ROS 2
     #: /tf and /fdrio/odom, Foxglove /fdrio/pose and /fdrio/state) at every
@@ -239,7 +239,7 @@ class StreamConfig:
         """The compression the logger uses (``mcap_compression`` with "auto" resolved)."""
         if self.mcap_compression != "auto":
             return self.mcap_compression
-        return "lz4" if self.mode == "lossless" else "zstd"
+        return "none" if self.mode == "lossless" else "zstd"
 
 
 @dataclass

@@ -215,7 +215,7 @@ def test_every_field_round_trips_through_the_resolved_file(tmp_path: Path, secti
 
 @pytest.mark.parametrize(
     "mode, compression, used",
-    [("lossless", "auto", "lz4"), ("live", "auto", "zstd"), ("live", "lz4", "lz4"), ("lossless", "none", "none")],
+    [("lossless", "auto", "none"), ("live", "auto", "zstd"), ("live", "lz4", "lz4"), ("lossless", "zstd", "zstd")],
 )
 def test_the_logs_compression_follows_the_mode_unless_named(mode: str, compression: str, used: str) -> None:
     config = config_from_dict({"stream": {"mode": mode, "mcap_compression": compression}})
