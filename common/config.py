@@ -206,6 +206,11 @@ class StreamConfig:
     rate: float = 0.0
     #: parallel scan-processing worker processes in radar_odometry
     workers: int = 2
+    #: lossless mode: runs of 8 scans per worker that the replay may have sent
+    #: and the odometry not yet answered (the window is ``credit_runs x workers
+    #: x 8`` scans, about 1 MB each, queued at the odometry). Fewer idle a core
+    #: on a small computer (README "Speed": 2 against 4); more cost memory
+    credit_runs: int = 4
     #: live mode: longest wall-clock wait (s) of the fusion service for the
     #: radar output an IMU sample should follow before it goes on without it
     live_hold_s: float = 1.0
@@ -473,6 +478,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"stream.mode must be 'lossless' or 'live', got {config.stream.mode!r}")
     if config.stream.rate < 0:
         raise ConfigError(f"stream.rate must be >= 0, got {config.stream.rate}")
+    if config.stream.credit_runs < 1:
+        raise ConfigError(f"stream.credit_runs must be >= 1, got {config.stream.credit_runs}")
     if config.stream.peer_timeout_s < 0 or config.stream.fsync_seconds < 0:
         raise ConfigError("stream.peer_timeout_s and stream.fsync_seconds must be >= 0")
     if not config.stream.view_hz >= 0:

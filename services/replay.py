@@ -223,7 +223,7 @@ def run(
     bus = Bus(settings, stream.vehicle, "replay", stream.mode)
     try:
         acknowledging = tuple(n for n in STATUS_ACKNOWLEDGED if n in wait_for)
-        credit = Credit(credit_window(stream.workers), bus.stats, acknowledging)
+        credit = Credit(credit_window(stream.workers, stream.credit_runs), bus.stats, acknowledging)
         bus.subscribe(bus.keys.odom_radar, credit.on_payload)
         bus.subscribe(bus.keys.status_all, credit.on_status)
         scan_pub, imu_pub = bus.publisher(bus.keys.scan), bus.publisher(bus.keys.imu)

@@ -40,6 +40,7 @@ def test_a_file_overrides_the_preset_it_names(tmp_path: Path) -> None:
         ("[lidar]\nx = 1\n", "lidar"),
         ("[radar\n", "not valid TOML"),
         ("[kalman]\nstationary_hold_after_s = -1.0\n", "stationary_hold_after_s"),
+        ("[stream]\ncredit_runs = 0\n", "credit_runs must be >= 1"),
     ],
 )
 def test_bad_files_name_the_key(tmp_path: Path, text: str, named: str) -> None:
@@ -225,3 +226,11 @@ def test_the_logs_compression_follows_the_mode_unless_named(mode: str, compressi
 def test_an_unknown_compression_is_refused_naming_the_choices() -> None:
     with pytest.raises(ConfigError, match="'auto', 'zstd', 'lz4' or 'none'"):
         config_from_dict({"stream": {"mcap_compression": "gzip"}})
+
+
+def test_the_replays_credit_window_is_credit_runs_runs_per_worker() -> None:
+    from fdrio.pipeline.stream_registration import STREAM_RUN_LENGTH, credit_window
+
+    config = config_from_dict({"stream": {"workers": 3, "credit_runs": 2}})
+    assert credit_window(config.stream.workers, config.stream.credit_runs) == 2 * 3 * STREAM_RUN_LENGTH
+    assert credit_window(FdrioConfig().stream.workers, FdrioConfig().stream.credit_runs) == 4 * 2 * STREAM_RUN_LENGTH

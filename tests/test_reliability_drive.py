@@ -47,8 +47,10 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
-    # peer_timeout_s: a restart on a loaded machine can take longer than the default 30 s
-    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\n')
+    # peer_timeout_s: a restart on a loaded machine can take longer than the default 30 s;
+    # credit_runs: with the default 4 (a window of 64 scans) the replay sends 64 of the
+    # drive's 80 scans before the first kill can land, and the odometry is done before its own
+    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\ncredit_runs = 2\n')
     return path
 
 

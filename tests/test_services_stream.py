@@ -309,7 +309,7 @@ def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence
 
     port, _ = hub
     # a window of 2 scans, well inside the 10-scan sequence, so the replay must block on it
-    monkeypatch.setattr(replay, "credit_window", lambda workers: 2)
+    monkeypatch.setattr(replay, "credit_window", lambda workers, runs: 2)
     consumer = Bus(loopback(port, hub=False), "test", "radar_odometry")
     received: list[str] = []
     consumer.subscribe(consumer.keys.scan, lambda key, payload: received.append(key))

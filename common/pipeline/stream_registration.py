@@ -47,21 +47,20 @@ from .scan_messages import radar_scan_of
 STREAM_RUN_LENGTH = HEADING_BLOCK
 
 
-def credit_window(workers: int, run_length: int = STREAM_RUN_LENGTH) -> int:
-    """Unanswered scans a lossless sender should allow: four runs per worker
-    (one registering, three queued behind it).
+def credit_window(workers: int, runs: int, run_length: int = STREAM_RUN_LENGTH) -> int:
+    """Unanswered scans a lossless sender should allow: ``runs`` runs per
+    worker (one registering, the others queued behind it; ``stream.credit_runs``).
 
-    Why four and not the two that keep every worker fed in a steady state: on
-    a small computer the services and the workers share the cores, and a
-    worker the scheduler leaves out for a while holds the results of the
-    other worker's runs back (they are handed back in order). With two runs
-    each, the replay then waited, the fusion and the logger ran dry and a
+    Why the default is four and not the two that keep every worker fed in a
+    steady state: on a small computer the services and the workers share the
+    cores, and a worker the scheduler leaves out for a while holds the results
+    of the other worker's runs back (they are handed back in order). With two
+    runs each, the replay then waited, the fusion and the logger ran dry and a
     core idled: ``fdrio up --rate 0`` on the 2-core machine kept 1.71 to 1.77
     of its cores busy with two, 1.88 to 1.93 with four (five alternating
-    pairs; the scans per second in README's Speed). The price is
-    memory: up to ``window`` stored scans (about 1 MB each) queued at the
-    odometry."""
-    return 4 * max(1, workers) * run_length
+    pairs; the scans per second in README's Speed). The price is memory: up
+    to the window's stored scans (about 1 MB each) queued at the odometry."""
+    return max(1, runs) * max(1, workers) * run_length
 
 
 @dataclass(frozen=True)
