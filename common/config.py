@@ -208,8 +208,9 @@ class StreamConfig:
     workers: int = 2
     #: lossless mode: runs of 8 scans per worker that the replay may have sent
     #: and the odometry not yet answered (the window is ``credit_runs x workers
-    #: x 8`` scans, about 1 MB each, queued at the odometry). Fewer idle a core
-    #: on a small computer (README "Speed": 2 against 4); more cost memory
+    #: x 8`` scans, about 1 MB each, queued at the odometry). Each run costs
+    #: memory; with 2 a core of the 2-core machine idled part of the time
+    #: (README "Speed")
     credit_runs: int = 4
     #: live mode: longest wall-clock wait (s) of the fusion service for the
     #: radar output an IMU sample should follow before it goes on without it
