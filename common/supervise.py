@@ -207,6 +207,9 @@ class Child:
     exits: list[int] = field(default_factory=list)
     restart_at: float | None = None
     given_up: bool = False
+    #: exited with an error after it had reported its part of the run done
+    #: (see :meth:`Supervisor.poll`): not restarted, counted as done
+    settled: bool = False
 
     @property
     def returncode(self) -> int | None:
@@ -214,8 +217,9 @@ class Child:
 
     @property
     def done(self) -> bool:
-        """Ended by itself with status 0 (never restarted)."""
-        return self.returncode == 0
+        """Finished its job: ended by itself with status 0, or died after it
+        had reported the job done (never restarted either way)."""
+        return self.returncode == 0 or (self.settled and self.returncode is not None)
 
 
 class Supervisor:
@@ -244,20 +248,29 @@ class Supervisor:
         with open(child.log, "a") as sink:
             child.process = subprocess.Popen(child.argv, stdout=sink, stderr=subprocess.STDOUT, env=self.env)
 
-    def poll(self, came_up: Callable[[str], bool] = lambda name: True) -> list[str]:
+    def poll(
+        self, came_up: Callable[[str], bool] = lambda name: True, finished: Callable[[str], bool] = lambda name: False
+    ) -> list[str]:
         """Look at every process once: schedule or make the restarts that are
         due; returns the names restarted by this call. ``came_up(name)``:
         whether that process ever got going; one that failed before it did
         (a bad path, a bad configuration) is given up at once, since starting
-        it again cannot help."""
+        it again cannot help. ``finished(name)``: whether that process had
+        reported its part of the run done; one that dies after that (killed
+        while it waited to hand over, say) is settled, not restarted: a new
+        life would find no run to join and wait for one until stopped."""
         restarted = []
         now = time.monotonic()
         for child in self.children.values():
             code = child.returncode
-            if code is None or code == 0 or child.given_up:
+            if code is None or code == 0 or child.given_up or child.settled:
                 continue
             if child.restart_at is None:
                 child.exits.append(code)
+                if finished(child.name):
+                    child.settled = True
+                    self._note(child, f"exited {code} after its part of the run was done; not restarted")
+                    continue
                 if not came_up(child.name):
                     child.given_up = True
                     self._note(child, f"exited {code} before it came up; not restarted")

@@ -12,7 +12,10 @@ uses that file and this one only watches.
 
 Supervision (:class:`fdrio.supervise.Supervisor`): a service that dies is
 started again after a back-off, up to ``RESTART_POLICY.max_restarts`` times;
-the restarted one resumes from what the bus remembers (see the services). The
+the restarted one resumes from what the bus remembers (see the services). One
+that dies after its status said "done" (its end of stream is out; it was
+waiting for the logger to finish) is not restarted: a new life would find no
+run to join. The
 services die with this process (``FDRIO_PARENT_PID``: they get SIGTERM when it
 is gone). A restarted logger writes a new file beside the first
 (``<name>.1.mcap``, ...): :attr:`LaunchResult.mcaps` lists them in order.
@@ -50,6 +53,8 @@ class LaunchResult:
     exit_codes: dict[str, int]
     #: the last status counters of each service
     status: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: the last state each service reported ("running", "done", ...)
+    states: dict[str, str] = field(default_factory=dict)
     #: why the run failed ("" when it did not)
     failure: str = ""
     logs: dict[str, Path] = field(default_factory=dict)
@@ -58,9 +63,12 @@ class LaunchResult:
     #: every log file the logger wrote, in order (more than one after a logger restart)
     mcaps: list[Path] = field(default_factory=list)
 
+    #: services that died after reporting their part of the run done (not restarted)
+    settled: list[str] = field(default_factory=list)
+
     @property
     def ok(self) -> bool:
-        return not self.failure and all(code == 0 for code in self.exit_codes.values())
+        return not self.failure and all(code == 0 or name in self.settled for name, code in self.exit_codes.items())
 
 
 def service_command(name: str, config_path: Path | None, config: FdrioConfig, bus_args: list[str], sequence: Path, mcap: Path) -> list[str]:
@@ -115,6 +123,7 @@ def launch(
                 return
             if isinstance(message, Status):
                 result.status[message.service] = message.counts
+                result.states[message.service] = message.state
 
         hub.subscribe(hub.keys.status_all, on_status)
         bus_args = settings_to_args(service_settings)
@@ -127,7 +136,7 @@ def launch(
         # done when the logger ended at the final end of stream, or (a logger
         # restarted after it) when every other service has ended its run
         while not result.failure and not supervisor.children["logger"].done and not all(c.done for c in pipeline):
-            supervisor.poll(came_up=alive.seen)
+            supervisor.poll(came_up=alive.seen, finished=lambda name: result.states.get(name) == "done")
             if failed := [c.name for c in supervisor.given_up()]:
                 logs = ", ".join(str(result.logs[n]) for n in failed)
                 result.failure = f"{', '.join(failed)} failed (see {logs})"
@@ -141,8 +150,9 @@ def launch(
         result.exit_codes = supervisor.stop(SELF_EXIT_S if not result.failure else 0.0)
         hub.close(linger=0)
     result.restarts = supervisor.restarts()
+    result.settled = [c.name for c in supervisor.children.values() if c.settled]
     result.mcaps = log_files(mcap)
     if not result.failure and not result.ok:
-        bad = [f"{n} exited {c}" for n, c in result.exit_codes.items() if c != 0]
+        bad = [f"{n} exited {c}" for n, c in result.exit_codes.items() if c != 0 and n not in result.settled]
         result.failure = "; ".join(bad)
     return result

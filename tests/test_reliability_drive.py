@@ -67,8 +67,9 @@ def _kill(name: str) -> list[int]:
     return below
 
 
-@pytest.mark.slow
-def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Path, config_path: Path, tmp_path: Path) -> None:
+def _launch_watched(drive: Path, config_path: Path, tmp_path: Path) -> tuple[Bus, StatusBoard, threading.Thread, dict]:
+    """A launch of ``drive`` (not started yet: the thread) on a bus this test
+    hosts, with a board of every service's status; the result lands in the dict."""
     port = free_port()
     tester = Bus(loopback(port, hub=True), VEHICLE, "tester")
     board = StatusBoard(tester)
@@ -77,6 +78,12 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     runner = threading.Thread(target=lambda: outcome.update(result=launch(
         drive, tmp_path / "out", config, config_path=config_path, timeout=600, bus=loopback(port, hub=False),
     )))
+    return tester, board, runner, outcome
+
+
+@pytest.mark.slow
+def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Path, config_path: Path, tmp_path: Path) -> None:
+    tester, board, runner, outcome = _launch_watched(drive, config_path, tmp_path)
     orphans: dict[str, list[int]] = {}
     try:
         runner.start()
@@ -154,6 +161,27 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     # variance and its cross-covariances, the stop tracking) and the first pair after
     # the odometry restart; where the kills land depends on the machine's timing
     assert errors["streamed with kills"] - errors["offline"] <= max(0.0, errors["offline with the stream's gaps"] - errors["offline"]) + RESUME_SLACK_M
+
+
+@pytest.mark.slow
+def test_a_service_killed_after_its_part_was_done_is_not_restarted(drive: Path, config_path: Path, tmp_path: Path) -> None:
+    tester, board, runner, outcome = _launch_watched(drive, config_path, tmp_path)
+    try:
+        runner.start()
+        # "done": its end of stream is out; it waits for the logger to finish before it exits
+        wait_until(lambda: getattr(board.latest.get("radar_odometry"), "state", "") == "done", 300, "radar_odometry to report done")
+        _kill("radar_odometry")
+        runner.join(600)
+    finally:
+        tester.close(linger=0)
+    result = outcome["result"]
+    assert result.ok, result.failure
+    assert result.settled == ["radar_odometry"] and result.exit_codes["radar_odometry"] == -signal.SIGKILL
+    assert result.restarts == {"logger": 0, "fusion": 0, "radar_odometry": 0, "replay": 0}
+    keys = m.Keys(VEHICLE)
+    eos = {e.source: e.counts for e in raw_messages(result.mcaps, keys.eos)}
+    assert set(eos) == {"replay", "radar_odometry", "fusion"}  # the whole run is in the log
+    assert sum(p.source == "radar" for p in raw_messages(result.mcaps, keys.pose)) == eos["replay"]["scan"]
 
 
 def test_live_mode_at_20x_real_time_counts_every_drop(drive: Path, config_path: Path, tmp_path: Path) -> None:

@@ -91,10 +91,10 @@ def _killed_once(marker: Path) -> list[str]:
     return [sys.executable, "-c", program]
 
 
-def _run_until_settled(supervisor: Supervisor, came_up=lambda name: True, timeout: float = 20.0) -> None:
+def _run_until_settled(supervisor: Supervisor, came_up=lambda name: True, timeout: float = 20.0, finished=lambda name: False) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        supervisor.poll(came_up)
+        supervisor.poll(came_up, finished)
         if all(c.done or c.given_up for c in supervisor.children.values()):
             return
         time.sleep(0.02)
@@ -109,6 +109,17 @@ def test_supervisor_restarts_a_failure_and_leaves_a_finished_process_alone(tmp_p
     assert supervisor.restarts() == {"flaky": 1, "fine": 0}
     assert supervisor.children["flaky"].done and supervisor.children["flaky"].exits == [-signal.SIGKILL]
     assert "restart 1" in (tmp_path / "flaky.log").read_text()
+
+
+def test_supervisor_settles_a_process_that_dies_after_its_part_was_done(tmp_path: Path) -> None:
+    supervisor = Supervisor(RestartPolicy(backoff_s=0.01))
+    supervisor.start("finished", _killed_once(tmp_path / "ran"), tmp_path / "finished.log")
+    supervisor.start("failed", _killed_once(tmp_path / "ran2"), tmp_path / "failed.log")
+    _run_until_settled(supervisor, finished=lambda name: name == "finished")
+    finished, failed = supervisor.children["finished"], supervisor.children["failed"]
+    assert finished.settled and finished.done and finished.restarts == 0 and finished.returncode == -signal.SIGKILL
+    assert "after its part of the run was done" in (tmp_path / "finished.log").read_text()
+    assert not failed.settled and failed.restarts == 1 and failed.returncode == 0  # not done: restarted as before
 
 
 def test_supervisor_gives_up_after_its_restarts_with_growing_back_off(tmp_path: Path) -> None:

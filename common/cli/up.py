@@ -101,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     if restarted := {name: n for name, n in result.restarts.items() if n}:
         print("restarted: " + ", ".join(f"{name} {n}x" for name, n in sorted(restarted.items())))
+    for name in result.settled:
+        print(f"{name} exited {result.exit_codes.get(name)} after its part of the run was done; not restarted")
     if not result.ok:
         print(f"fdrio up: {result.failure}", file=sys.stderr)
         return 1
