@@ -11,6 +11,7 @@ import signal
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from fdrio.pipeline import Fusion, ImuEvent, ScanEvent, initial_pose, run_offlin
 from fdrio.presets import DEFAULT_PRESET
 from fdrio.services.launcher import launch
 from fdrio.supervise import command_line, descendants
-from reliability_helpers import StatusBoard, alive_pids, raw_messages, service_pids, wait_until
+from reliability_helpers import SampleCounter, StatusBoard, alive_pids, raw_messages, service_pids, wait_until
 
 VEHICLE = "drive"
 #: end-point error the kills may add beyond the counterfactual run with the same
@@ -84,15 +85,27 @@ def _launch_watched(drive: Path, config_path: Path, tmp_path: Path) -> tuple[Bus
 @pytest.mark.slow
 def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Path, config_path: Path, tmp_path: Path) -> None:
     tester, board, runner, outcome = _launch_watched(drive, config_path, tmp_path)
+    keys = m.Keys(VEHICLE)
+    samples = SampleCounter(tester, keys.scan, keys.odom_radar)
     orphans: dict[str, list[int]] = {}
     try:
         runner.start()
-        # each is killed once it has done work that a restart must not lose or repeat
-        # (the replay first: it runs ahead of the others and ends first)
-        progress = (("replay", "replay", "scan_out", 10), ("fusion", "fusion", "out", 1200), ("radar_odometry", "radar_odometry", "out", 40))
-        for name, service, count, at_least in progress:
-            wait_until(lambda: board.count(service, count) >= at_least, 300, f"{service} {count} {at_least}")
+        # each is killed once it has done work that a restart must not lose or
+        # repeat, and before its part of the run is done (a service killed after
+        # that is settled, not restarted: the next test). In the order the
+        # pipeline holds them back: the replay waits for the odometry's answers
+        # (its credit window), the fusion for the odometry's outputs; so the
+        # odometry, killed halfway through the drive, keeps the fusion from
+        # finishing until after the fusion's own kill.
+        progress: tuple[tuple[str, Callable[[], bool]], ...] = (
+            ("replay", lambda: samples.counts[keys.scan] >= 10),
+            ("radar_odometry", lambda: samples.counts[keys.odom_radar] >= 40),
+            ("fusion", lambda: board.count("fusion", "out") >= 1200),
+        )
+        for name, far_enough in progress:
+            wait_until(far_enough, 300, f"{name} to get far enough")
             below = _kill(name)
+            assert name not in board.eos, f"{name} had finished its part before the kill: the test proves nothing"
             wait_until(lambda: name not in tester.alive().names(), 30, f"{name}'s token to go")
             wait_until(lambda: name in tester.alive().names(), 120, f"{name} to be restarted")
             deadline = time.monotonic() + 10
@@ -108,7 +121,6 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     assert orphans == {"radar_odometry": [], "fusion": [], "replay": []}  # the workers died with their service
 
     # the gaps are counted, in the status messages and in the log
-    keys = m.Keys(VEHICLE)
     fusion_status = raw_messages(result.mcaps, keys.status("fusion"))[-1].counts
     assert fusion_status["scans_lost"] >= 1 and fusion_status["radar_gap_ms"] > 0 and fusion_status["resumed"] == 1
     assert result.status["fusion"]["scans_lost"] == fusion_status["scans_lost"]
@@ -130,6 +142,7 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     # and it is as good as the gaps allow: an offline fusion fed exactly what
     # the streamed one got (the offline registrations; none for what it lost)
     reader = open_sequence(drive)
+    config = load_config(config_path)
     offline = run_offline(reader, config, workers=1, progress=False)
     gt = reader.ground_truth()
     fused_t = set(np.round(t, 6))
