@@ -15,9 +15,8 @@ started again after a back-off, up to ``RESTART_POLICY.max_restarts`` times;
 the restarted one resumes from what the bus remembers (see the services). One
 that dies after its status said "done" (its end of stream is out; it was
 waiting for the logger to finish) is not restarted: a new life would find no
-run to join. The
-services die with this process (``FDRIO_PARENT_PID``: they get SIGTERM when it
-is gone). A restarted logger writes a new file beside the first
+run to join. The services die with this process (``FDRIO_PARENT_PID``: they
+get SIGTERM when it is gone). A restarted logger writes a new file beside the first
 (``<name>.1.mcap``, ...): :attr:`LaunchResult.mcaps` lists them in order.
 """
 
