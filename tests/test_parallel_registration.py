@@ -3,6 +3,7 @@ partner decoded twice) gives exactly the serial result, bad scans included."""
 
 from __future__ import annotations
 
+import multiprocessing
 import shutil
 from pathlib import Path
 
@@ -12,7 +13,8 @@ import pytest
 from fdrio.config import FdrioConfig
 from fdrio.datasets.registry import open_sequence
 from fdrio.pipeline import run_offline
-from fdrio.pipeline.registration import RUN_LENGTH
+from fdrio.pipeline.offline import cart_resolution
+from fdrio.pipeline.registration import RUN_LENGTH, register_sequence
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 
 
@@ -50,3 +52,20 @@ def test_a_bad_scan_at_a_seam_is_skipped_the_same_way(damaged_drive: Path) -> No
     # the scan after the bad one is registered against the one before it
     assert len(serial.measurements) == serial.n_scans - 2
     np.testing.assert_allclose(_poses(parallel), _poses(serial), rtol=0, atol=1e-9)
+
+
+def test_the_workers_start_at_once_and_stop_when_the_iterator_is_closed(short_drives: dict[str, Path]) -> None:
+    # the workers start before the first outcome is asked for (fdrio run sets its
+    # fusion up meanwhile), so closing an iterator nobody read must still stop them
+    reader = open_sequence(short_drives["boreas"])
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    paths = reader.scan_paths()
+    before = set(multiprocessing.active_children())
+    outcomes = register_sequence(reader, config, cart_resolution(config, reader.format_name), paths, None, workers=2)
+    assert len(set(multiprocessing.active_children()) - before) == 2
+    outcomes.close()
+    assert set(multiprocessing.active_children()) == before
+    # and one that was read gives every scan's outcome, in order
+    outcomes = register_sequence(reader, config, cart_resolution(config, reader.format_name), paths, None, workers=2)
+    assert [o.index for o in outcomes] == list(range(len(paths)))
+    assert set(multiprocessing.active_children()) == before

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Callable, Generic, Iterator, TypeVar
 
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
+from ..datasets.png import load_decoder_before_fork
 
 T = TypeVar("T")
 #: builds, in each worker, the function applied to every decoded scan
@@ -66,6 +67,7 @@ def load_scans(reader: SequenceReader, paths: list[Path], factory: TransformFact
             yield _load(path)
         return
     depth = 2 * n_workers
+    load_decoder_before_fork()
     context = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(n_workers, mp_context=context, initializer=_init_worker, initargs=(reader, factory)) as pool:
         pending: deque[Future] = deque()

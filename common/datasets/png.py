@@ -59,6 +59,15 @@ def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
     return image
 
 
+def load_decoder_before_fork() -> None:
+    """Load the compiled PNG decoder in this process now. Why: worker
+    processes forked after this inherit it, where each one forked before
+    would import numba and load it for itself (about 0.5 s of CPU per worker
+    at the start of every ``fdrio run``, and of every method ``fdrio
+    compare`` runs in its pools)."""
+    png_fast.compile_decoder()
+
+
 def decode_with_opencv(data: bytes) -> NDArray[Any] | None:
     """OpenCV's decode of any PNG, as stored (None where it cannot): the
     decoder for what :mod:`fdrio.datasets.png_fast` leaves, and its yardstick

@@ -118,7 +118,6 @@ def run_offline(
         raise DatasetError(f"{reader.root}: needs at least two readable radar scans, found {len(scan_events)}")
     gt = reader.ground_truth()
     t0 = scan_events[0].time
-    fusion = Fusion(config, t0, initial_pose(gt, t0))
     times = StageTimes()
     measurements: list[RadarMeasurement] = []
     radar_outputs: list[tuple[float, RadarMeasurement | None]] = []
@@ -130,6 +129,8 @@ def run_offline(
     n_imu = 0
     bar = tqdm(total=len(scan_events), unit="scan", desc=reader.name, disable=not progress, leave=False)
     try:
+        # built once the workers have started: its imports then overlap their first scans
+        fusion = Fusion(config, t0, initial_pose(gt, t0))
         for event in events:
             if isinstance(event, ImuEvent):
                 tick = time.perf_counter()

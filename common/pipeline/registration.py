@@ -24,10 +24,11 @@ from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, cast
 
 from ..config import FdrioConfig
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
+from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
@@ -38,6 +39,9 @@ from ..supervise import exit_with_parent
 RUN_LENGTH = 4 * HEADING_BLOCK
 #: how far back (in selected scans) a scan looks for a readable partner
 MAX_LOOKBACK = 4
+#: runs each worker may be given ahead of the caller (their outcomes are a
+#: few numbers per scan, so the bound is for a caller that stops early)
+AHEAD_RUNS_PER_WORKER = 16
 
 
 @dataclass(frozen=True)
@@ -151,14 +155,39 @@ def register_sequence(
 ) -> Iterator[ScanOutcome]:
     """Outcomes of the selected scans ``paths`` (in order), registered in
     ``workers`` processes (1: in this one). ``keep`` names the scan index
-    whose prepared pair is kept (the registration figure)."""
+    whose prepared pair is kept (the registration figure).
+
+    With several workers they start at once, before the first outcome is
+    asked for, and work up to ``AHEAD_RUNS_PER_WORKER`` runs ahead: the
+    caller can meanwhile set itself up (``fdrio run``'s fusion imports
+    filterpy and numba, about a second of one core that the workers would
+    otherwise wait out). Close the iterator when done with it (it stops
+    the workers)."""
     indexed = list(enumerate(paths))
     runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
     if workers <= 1:
-        worker = _Worker(reader, config, resolution, gyro)
-        for run, lookback in runs:
-            yield from worker.register_run(run, lookback, keep)
-        return
+        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep)
+    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep)
+    next(started)  # past its start marker: the pool is up and the first runs are submitted
+    return cast(Iterator[ScanOutcome], started)
+
+
+def _registered_here(worker: _Worker, runs: list[tuple[list[tuple[int, Path]], list[tuple[int, Path]]]], keep: int | None) -> Iterator[ScanOutcome]:
+    for run, lookback in runs:
+        yield from worker.register_run(run, lookback, keep)
+
+
+def _registered_in_pool(
+    reader: SequenceReader,
+    config: FdrioConfig,
+    resolution: float,
+    gyro: GyroIntegral | None,
+    runs: list[tuple[list[tuple[int, Path]], list[tuple[int, Path]]]],
+    workers: int,
+    keep: int | None,
+) -> Iterator[ScanOutcome | None]:
+    """Yields None once the pool has its first runs, then the outcomes in order."""
+    load_decoder_before_fork()
     pool = ProcessPoolExecutor(
         workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, gyro)
     )
@@ -167,8 +196,9 @@ def register_sequence(
         queued = iter(runs)
         for run, lookback in queued:
             pending.append(pool.submit(_register_run, run, lookback, keep))
-            if len(pending) >= 2 * workers:
+            if len(pending) >= AHEAD_RUNS_PER_WORKER * workers:
                 break
+        yield None
         while pending:
             outcomes = pending.popleft().result()
             for run, lookback in queued:
