@@ -183,6 +183,15 @@ def bench_radar(repeats: int, scans: list[RadarScan] | None = None, resolution: 
     return out
 
 
+def default_image_reach(format_name: str) -> float:
+    """The farthest range (m) the default preset's cartesian image reads on ``format_name``'s scans."""
+    from .pipeline.offline import cart_resolution
+    from .radar.polar import PolarToCartesian
+
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    return PolarToCartesian(config.radar.image_size, cart_resolution(config, format_name)).reach
+
+
 def bench_loading(repeats: int) -> list[Timing]:
     """PNG decode into a :class:`RadarScan`: a Boreas-layout file (written from
     a simulated scan, so it compresses as real data does) and, when the shared
@@ -197,6 +206,9 @@ def bench_loading(repeats: int) -> list[Timing]:
         path = BoreasWriter(tmp).write_scan(simulated_scan(None))
         reader = BoreasReader(Path(tmp))
         out.append(Timing("loading", "-", "PNG decode, Boreas (simulated scan)", *_timed(lambda: reader.read_scan(path), repeats)))
+        reach = default_image_reach("boreas")
+        out.append(Timing("loading", "-", f"the same, out to the default image's reach ({reach:.0f} m: what the registration decodes)",
+                          *_timed(lambda: reader.read_scan(path, reach), repeats)))
         out.append(Timing("loading", "-", "the same file, OpenCV's decode (Boreas)", *_timed(lambda: decode_with_opencv(path.read_bytes()), repeats)))
     folder = oxford_folder()
     if folder is not None:

@@ -51,6 +51,7 @@ def test_bench_prints_every_table_and_writes_json(tmp_path: Path, capsys, oxford
     loading = table_rows(text, "Loading, ms per scan")
     assert set(loading) == {
         "PNG decode, Boreas (simulated scan)", "the same file, OpenCV's decode (Boreas)",
+        "the same, out to the default image's reach (108 m: what the registration decodes)",
         "PNG decode, Oxford (real scan)", "the same file, OpenCV's decode (Oxford)",
     }
     assert all(all_numbers(cells) for cells in loading.values())

@@ -29,7 +29,7 @@ class StampOnlyReader(SequenceReader):
         return self._scans[path]
 
     @classmethod
-    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+    def decode_scan(cls, data: bytes, path: Path, max_range: float | None = None) -> RadarScan:
         raise AssertionError("the merge must not decode scans")
 
     def read_scan_file(self, path: Path) -> bytes:

@@ -89,8 +89,32 @@ def test_the_loop_itself_matches_without_compiling(image: np.ndarray) -> None:
     data = _png(small, [0, 1, 2, 3, 4, 3])
     raw = np.frombuffer(_inflated(data), np.uint8).astype(np.int64)
     out = np.empty(small.size, np.int64)
-    assert png_fast._unfilter_rows(raw, *small.shape, out) == -1
+    png_fast._unfilter_rows(raw, small.shape[1], *small.shape, out)
     assert np.array_equal(out.reshape(small.shape), small)
+    window = np.empty(4 * 5, np.int64)
+    png_fast._unfilter_rows(raw, small.shape[1], 4, 5, window)
+    assert np.array_equal(window.reshape(4, 5), small[:4, :5])
+
+
+@pytest.mark.parametrize("rows, columns", [(None, 20), (13, None), (7, 31), (40, 57), (100, 1), (0, 5)])
+def test_a_window_is_the_same_pixels_as_the_whole_image(image: np.ndarray, rows: int | None, columns: int | None) -> None:
+    # every filter type, each row depending on the one above: the window must not differ
+    data = _png(image, [(3 * y + 1) % 5 for y in range(image.shape[0])])
+    assert np.array_equal(png_fast.decode_gray8(data, rows, columns), image[:rows, :columns])
+    assert png_fast.image_size(data) == image.shape
+
+
+def test_a_window_still_checks_the_whole_file(image: np.ndarray) -> None:
+    # a bad filter byte on the last row, outside a window of the first ten rows
+    body = bytearray(_inflated(_png(image, [1] * image.shape[0])))
+    body[(image.shape[0] - 1) * (image.shape[1] + 1)] = 7
+    good = _png(image, [1] * image.shape[0])
+    data = good[: good.index(b"IDAT") - 4] + _chunk(b"IDAT", zlib.compress(bytes(body))) + _chunk(b"IEND", b"")
+    with pytest.raises(png_fast.PngError, match=f"row {image.shape[0] - 1} has the unknown filter type 7"):
+        png_fast.decode_gray8(data, rows=10, columns=5)
+    for damaged, reason in _damaged(image):
+        with pytest.raises(png_fast.PngError, match=re.escape(reason)):
+            png_fast.decode_gray8(damaged, rows=3, columns=4)
 
 
 def test_a_simulated_scan_decodes_as_opencv_does(tmp_path: Path) -> None:

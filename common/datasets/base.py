@@ -165,9 +165,14 @@ class SequenceReader(abc.ABC):
     def scan_paths(self) -> list[Path]:
         """Radar scan files in time order."""
 
-    def read_scan(self, path: Path) -> RadarScan:
-        """Read and decode one scan; raises :class:`DatasetError` naming the file."""
-        return self.decode_scan(self.read_scan_file(path), path)
+    def read_scan(self, path: Path, max_range: float | None = None) -> RadarScan:
+        """Read and decode one scan; raises :class:`DatasetError` naming the file.
+
+        ``max_range`` (m): the power may end at the first bins past it (None:
+        every bin). Why: the registration's image reaches about half a
+        Boreas sweep's range, and decoding only those bins saves a fifth of
+        the decode; the whole file is checked either way."""
+        return self.decode_scan(self.read_scan_file(path), path, max_range)
 
     def read_scan_file(self, path: Path) -> bytes:
         """One scan file's bytes as stored, checked to be whole but not
@@ -180,10 +185,11 @@ class SequenceReader(abc.ABC):
 
     @classmethod
     @abc.abstractmethod
-    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+    def decode_scan(cls, data: bytes, path: Path, max_range: float | None = None) -> RadarScan:
         """Decode the bytes of the scan file ``path`` (they need not be read
-        from it: the file's name carries format details such as the stamp);
-        raises :class:`DatasetError` naming the file."""
+        from it: the file's name carries format details such as the stamp),
+        out to ``max_range`` (see :meth:`read_scan`); raises
+        :class:`DatasetError` naming the file."""
 
     def scan_time(self, path: Path) -> float:
         """The scan's timestamp (middle azimuth) as cheaply as the format allows.

@@ -123,8 +123,8 @@ class BoreasReader(SequenceReader):
         return sorted_scans(self.root / "radar")
 
     @classmethod
-    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
-        return decode_navtech_scan(data, path, geometry_at(stamp_of(path)), "Boreas")
+    def decode_scan(cls, data: bytes, path: Path, max_range: float | None = None) -> RadarScan:
+        return decode_navtech_scan(data, path, geometry_at(stamp_of(path)), "Boreas", max_range)
 
     def scan_time(self, path: Path) -> float:
         """The file name: Boreas names a scan by the stamp of its middle

@@ -6,6 +6,7 @@ Values checked against the datasets' own tools (see the project README,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -19,6 +20,15 @@ class RadarGeometry:
     range_offset: float  # range of bin i is i * range_resolution + range_offset
     sweep_period: float  # seconds per revolution
     cart_resolution: float  # default m/px of the 640 px cartesian image
+
+    def bins_within(self, max_range: float | None) -> int:
+        """Range bins to decode for a reader of ranges up to ``max_range`` m
+        (None: all): bilinear interpolation reads bins floor(u) and
+        floor(u) + 1, and one more covers rounding in the reader's own
+        (float32) range map."""
+        if max_range is None:
+            return self.n_bins
+        return min(self.n_bins, max(0, math.floor((max_range - self.range_offset) / self.range_resolution)) + 3)
 
 
 #: Navtech encoder ticks per revolution (Boreas, Oxford): azimuth = enc / 5600 * 2 pi

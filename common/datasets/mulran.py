@@ -38,6 +38,7 @@ from .csvrows import count_columns, read_rows_or_report, write_rows
 from .boreas import rigid_inverse
 from .oxford import check_geometry, sorted_scans, stamp_of
 from .png import decode_gray_png, write_gray_png
+from .png_fast import image_size
 
 IMU_COLUMNS = ("t_ns", "qx", "qy", "qz", "qw", "ex", "ey", "ez", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
 LEGACY_IMU_COLUMNS = 8
@@ -123,13 +124,14 @@ class MulranReader(SequenceReader):
         return [folder / f"{stamp}.png" for stamp in rows.ints[:, 0]]
 
     @classmethod
-    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+    def decode_scan(cls, data: bytes, path: Path, max_range: float | None = None) -> RadarScan:
         end_ns = stamp_of(path)
-        image = decode_gray_png(data, path)
+        image = decode_gray_png(data, path, rows=cls.geometry.bins_within(max_range))  # a row per range bin
         expected = (cls.geometry.n_bins, cls.geometry.n_azimuths)
-        if image.shape != expected:
+        height, width = image_size(data)
+        if (height, width) != expected:
             raise DatasetError(
-                f"{path}: image is {image.shape[0]} x {image.shape[1]}, a MulRan scan is {expected[0]} x {expected[1]} "
+                f"{path}: image is {height} x {width}, a MulRan scan is {expected[0]} x {expected[1]} "
                 f"({cls.geometry.n_bins} range bins x {cls.geometry.n_azimuths} azimuths)"
             )
         timestamp, times = sweep_times(end_ns)

@@ -30,6 +30,7 @@ from .constants import NAVTECH_ENCODER_SIZE, NAVTECH_META_COLUMNS, OXFORD, Radar
 from .csvrows import read_rows_or_report, write_rows
 from .navtech_png import NavtechRows, decode_rows, encode_rows
 from .png import decode_gray_png, write_gray_png
+from .png_fast import image_size
 
 ODOMETRY_COLUMNS = (
     "source_timestamp",
@@ -60,17 +61,19 @@ def sorted_scans(folder: Path) -> list[Path]:
     return sorted(paths, key=lambda p: int(p.stem))
 
 
-def decode_navtech_scan(data: bytes, path: Path, geometry: RadarGeometry, dataset: str) -> RadarScan:
-    """Decode a Navtech PNG's bytes (Oxford/Boreas rows, from ``path``) into a :class:`RadarScan`.
+def decode_navtech_scan(data: bytes, path: Path, geometry: RadarGeometry, dataset: str, max_range: float | None = None) -> RadarScan:
+    """Decode a Navtech PNG's bytes (Oxford/Boreas rows, from ``path``) into a :class:`RadarScan`,
+    its power only out to ``max_range`` m (None: all bins; see :meth:`SequenceReader.read_scan`).
 
     The scan time is the stamp of row ``n_azimuths // 2 - 1`` (library
     convention); per-azimuth times are the rows' microsecond stamps.
     """
-    image = decode_gray_png(data, path)
+    image = decode_gray_png(data, path, columns=NAVTECH_META_COLUMNS + geometry.bins_within(max_range))
     expected = (geometry.n_azimuths, NAVTECH_META_COLUMNS + geometry.n_bins)
-    if image.shape != expected:
+    height, width = image_size(data)
+    if (height, width) != expected:
         raise DatasetError(
-            f"{path}: image is {image.shape[0]} x {image.shape[1]}, a {dataset} scan is "
+            f"{path}: image is {height} x {width}, a {dataset} scan is "
             f"{expected[0]} x {expected[1]} ({geometry.n_azimuths} azimuths, "
             f"{NAVTECH_META_COLUMNS} metadata columns + {geometry.n_bins} range bins)"
         )
@@ -142,9 +145,9 @@ class OxfordReader(SequenceReader):
         return [self.root / "radar" / f"{stamp}.png" for stamp in rows.ints[:, 0]]
 
     @classmethod
-    def decode_scan(cls, data: bytes, path: Path) -> RadarScan:
+    def decode_scan(cls, data: bytes, path: Path, max_range: float | None = None) -> RadarScan:
         stamp_of(path)
-        return decode_navtech_scan(data, path, cls.geometry, "Oxford")
+        return decode_navtech_scan(data, path, cls.geometry, "Oxford", max_range)
 
     def imu(self) -> ImuSeries | None:
         """Oxford Radar RobotCar ships no raw IMU."""

@@ -40,13 +40,14 @@ def read_png_file(path: Path) -> bytes:
     return data
 
 
-def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
+def decode_gray_png(data: bytes, path: Path, rows: int | None = None, columns: int | None = None) -> NDArray[np.uint8]:
     """Decode the bytes of a single-channel 8-bit PNG (``path``: the file
-    they came from, for the error): 8-bit grayscale with
-    :mod:`fdrio.datasets.png_fast` (the same pixels in half the time), any
-    other PNG with OpenCV, which then says what it is."""
+    they came from, for the error), or only its top-left ``rows`` x
+    ``columns`` (None: all; the whole file is checked either way): 8-bit
+    grayscale with :mod:`fdrio.datasets.png_fast` (the same pixels in half
+    the time), any other PNG with OpenCV, which then says what it is."""
     try:
-        fast = png_fast.decode_gray8(data)
+        fast = png_fast.decode_gray8(data, rows, columns)
     except png_fast.PngError as err:
         raise DatasetError(f"{path}: corrupt PNG ({err})") from None
     if fast is not None:
@@ -56,7 +57,7 @@ def decode_gray_png(data: bytes, path: Path) -> NDArray[np.uint8]:
         raise DatasetError(f"{path}: corrupt PNG (cannot be decoded)")
     if image.ndim != 2 or image.dtype != np.uint8:
         raise DatasetError(f"{path}: expected an 8-bit grayscale PNG, got shape {image.shape} {image.dtype}")
-    return image
+    return np.ascontiguousarray(image[:rows, :columns])
 
 
 def load_decoder_before_fork() -> None:

@@ -37,40 +37,41 @@ class PngError(ValueError):
     """The bytes are not a whole, intact PNG (the reason says what is wrong)."""
 
 
-def _unfilter_rows(raw: NDArray[np.uint8], height: int, width: int, out: NDArray[np.uint8]) -> int:
+def _unfilter_rows(raw: NDArray[np.uint8], width: int, rows: int, columns: int, out: NDArray[np.uint8]) -> None:
     """Undo the per-row filters of an inflated 8-bit grayscale image (one
-    filter byte, then ``width`` bytes per row) into ``out`` (``height x width``,
-    flat); the index of the first row with an unknown filter type, or -1.
+    filter byte, 0 to 4, then ``width`` bytes per row) for its top-left
+    ``rows`` x ``columns`` into ``out`` (that window, flat).
 
     One byte per pixel, so "left" is the previous byte of the row and "up" the
     same byte of the row above (zero on the first row), as the PNG
-    specification's section 9 defines each filter."""
+    specification's section 9 defines each filter. Neither reaches right or
+    down, so the window comes out exactly as it does from the whole image."""
     stride = width + 1
-    for y in range(height):
+    for y in range(rows):
         kind = raw[y * stride]
         src = y * stride + 1
-        dst = y * width
-        above = dst - width
+        dst = y * columns
+        above = dst - columns
         if kind == 0 or (kind == 2 and y == 0):
-            out[dst : dst + width] = raw[src : src + width]
+            out[dst : dst + columns] = raw[src : src + columns]
         elif kind == 1 or (kind == 4 and y == 0):  # Paeth with no row above predicts "left"
             left = 0
-            for x in range(width):
+            for x in range(columns):
                 left = (raw[src + x] + left) & 255
                 out[dst + x] = left
         elif kind == 2:
-            for x in range(width):
+            for x in range(columns):
                 out[dst + x] = (raw[src + x] + out[above + x]) & 255
         elif kind == 3:
             left = 0
-            for x in range(width):
+            for x in range(columns):
                 up = out[above + x] if y > 0 else 0
                 left = (raw[src + x] + ((left + up) >> 1)) & 255
                 out[dst + x] = left
-        elif kind == 4:
+        else:  # 4, Paeth
             left = 0
             upleft = 0
-            for x in range(width):
+            for x in range(columns):
                 up = np.int64(out[above + x])
                 pa = abs(up - upleft)  # |p - left| with p = left + up - upleft
                 pb = abs(left - upleft)  # |p - up|
@@ -84,19 +85,16 @@ def _unfilter_rows(raw: NDArray[np.uint8], height: int, width: int, out: NDArray
                 left = np.int64((raw[src + x] + predicted) & 255)
                 out[dst + x] = left
                 upleft = up
-        else:
-            return y
-    return -1
 
 
 @functools.cache
-def compile_decoder() -> Callable[..., int]:
+def compile_decoder() -> Callable[..., None]:
     """:func:`_unfilter_rows` compiled (:func:`fdrio.compiled.compile_cached`),
     at the first decode or when an image build calls it, to ship the
     compiled loop in its cache: a process that never decodes a scan (the
     fusion, the replay in lossless mode) does not pay numba's import."""
     # the warm-up has the types of every decode: a read-only buffer view, ints
-    return compile_cached(_unfilter_rows, "PNG decoder", np.frombuffer(bytes(2), np.uint8), 1, 1, np.empty(1, np.uint8))
+    return compile_cached(_unfilter_rows, "PNG decoder", np.frombuffer(bytes(2), np.uint8), 1, 1, 1, np.empty(1, np.uint8))
 
 
 def _chunks(data: bytes) -> list[tuple[bytes, Any]]:
@@ -122,10 +120,22 @@ def _chunks(data: bytes) -> list[tuple[bytes, Any]]:
         pos = end
 
 
-def decode_gray8(data: bytes) -> NDArray[np.uint8] | None:
-    """The image of an 8-bit grayscale, non-interlaced PNG; None for any
-    other kind of PNG (the caller decodes those with OpenCV). Raises
-    :class:`PngError` for bytes that are not a whole, intact PNG."""
+def image_size(data: bytes) -> tuple[int, int]:
+    """(height, width) a PNG's header gives, without decoding it (check the
+    bytes first: :func:`decode_gray8` does)."""
+    width, height = struct.unpack_from(">II", data, len(SIGNATURE) + 8)
+    return height, width
+
+
+def decode_gray8(data: bytes, rows: int | None = None, columns: int | None = None) -> NDArray[np.uint8] | None:
+    """The image of an 8-bit grayscale, non-interlaced PNG, or only its
+    top-left ``rows`` x ``columns`` (None: all); None for any other kind of
+    PNG (the caller decodes those with OpenCV). Raises :class:`PngError` for
+    bytes that are not a whole, intact PNG, whatever the window.
+
+    Why a window: the registration reads only the range bins its image
+    reaches, about half of a Boreas sweep's, and undoing the filters of the
+    rest was a fifth of the decode."""
     chunks = _chunks(data)
     if chunks[0][0] != b"IHDR" or len(chunks[0][1]) != _IHDR.size:
         raise PngError("the first chunk is not a valid IHDR")
@@ -142,8 +152,12 @@ def decode_gray8(data: bytes) -> NDArray[np.uint8] | None:
         raise PngError(f"the image data do not inflate ({err})") from None
     if len(raw) != expected:
         raise PngError(f"the image data inflate to {len(raw)} bytes, {width} x {height} needs {expected}")
-    out = np.empty(height * width, np.uint8)
-    bad_row = compile_decoder()(np.frombuffer(raw, np.uint8), height, width, out)
-    if bad_row >= 0:
-        raise PngError(f"row {bad_row} has the unknown filter type {raw[bad_row * (width + 1)]}")
-    return out.reshape(height, width)
+    inflated = np.frombuffer(raw, np.uint8)
+    unknown = np.flatnonzero(inflated[:: width + 1] > 4)  # every row's filter, inside the window or not
+    if unknown.size:
+        raise PngError(f"row {unknown[0]} has the unknown filter type {inflated[unknown[0] * (width + 1)]}")
+    rows = height if rows is None else max(0, min(rows, height))
+    columns = width if columns is None else max(0, min(columns, width))
+    out = np.empty(rows * columns, np.uint8)
+    compile_decoder()(inflated, width, rows, columns, out)
+    return out.reshape(rows, columns)

@@ -70,9 +70,10 @@ def writer_for(format_name: str, root: str | Path) -> SequenceWriter:
     return WRITERS[format_name](root)
 
 
-def decode_scan(format_name: str, data: bytes, path: str | Path) -> RadarScan:
+def decode_scan(format_name: str, data: bytes, path: str | Path, max_range: float | None = None) -> RadarScan:
     """Decode a scan file's bytes as ``format_name`` stores them, without
-    its sequence folder (a worker process that got the bytes over the bus)."""
+    its sequence folder (a worker process that got the bytes over the bus),
+    out to ``max_range`` (see :meth:`SequenceReader.read_scan`)."""
     if format_name not in READERS:
         raise DatasetError(f"{path}: unknown scan format {format_name!r}; known: {', '.join(READERS)}")
-    return READERS[format_name].decode_scan(data, Path(path))
+    return READERS[format_name].decode_scan(data, Path(path), max_range)

@@ -74,7 +74,7 @@ class _Worker:
 
     def decode(self, path: Path) -> tuple[RadarScan | None, str]:
         try:
-            return self.reader.read_scan(path), ""
+            return self.reader.read_scan(path, self.odometry.front_end.reach), ""
         except DatasetError as err:
             return None, str(err)
 

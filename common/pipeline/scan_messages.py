@@ -35,11 +35,13 @@ def decoded_scan_message(event: ScanEvent, scan: RadarScan, imu_before: int) -> 
     )
 
 
-def radar_scan_of(message: Scan) -> RadarScan:
-    """The sweep a message carries, decoded where it travelled encoded;
-    :class:`DatasetError` naming the file when its bytes do not decode."""
+def radar_scan_of(message: Scan, max_range: float | None = None) -> RadarScan:
+    """The sweep a message carries, decoded where it travelled encoded (out
+    to ``max_range``: see :meth:`fdrio.datasets.base.SequenceReader.read_scan`;
+    a decoded sweep comes whole); :class:`DatasetError` naming the file when
+    its bytes do not decode."""
     if message.encoded:
-        return decode_scan(message.encoding, message.encoded, message.source)
+        return decode_scan(message.encoding, message.encoded, message.source, max_range)
     return RadarScan(
         message.t, message.azimuth_times, message.azimuths, message.power,
         message.range_resolution, message.range_offset, message.source,

@@ -125,7 +125,7 @@ class _WorkerState:
         gyro = GyroIntegral.of(task.imu_t, task.imu_wz) if task.imu_t.size else None
         pairer = ScanPairer(odometry.front_end, rotation=not (self.config.gyro_prior and gyro is not None))
         try:
-            scan = radar_scan_of(message)
+            scan = radar_scan_of(message, odometry.front_end.reach)
         except DatasetError as err:  # stored bytes that do not decode
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, str(err))
         previous = self.previous

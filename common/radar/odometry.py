@@ -165,6 +165,12 @@ class RadarFrontEnd:
             fft_threads=config.fft_threads,
         )
 
+    @property
+    def reach(self) -> float:
+        """The farthest range (m) the cartesian image reads (see
+        :attr:`PolarToCartesian.reach`): decode scans out to it, no farther."""
+        return self._to_cartesian.reach
+
     def cartesian(self, scan: RadarScan, heading: float = 0.0) -> NDArray[np.float32]:
         """The scan's cartesian image (no window), turned by ``heading`` (see
         :meth:`prepare`; only for a sweep of uniform azimuths)."""

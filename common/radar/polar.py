@@ -117,6 +117,12 @@ class PolarToCartesian:
         self._buffer: SourceImage | None = None
         self._v_turned: FloatImage | None = None
 
+    @property
+    def reach(self) -> float:
+        """The range (m) of the farthest pixel centre: no bin beyond the first
+        past it is read (a reader may leave the rest undecoded)."""
+        return float(self._range.max())
+
     def _range_map(self, range_resolution: float, range_offset: float) -> FloatImage:
         key = (range_resolution, range_offset)
         if self._u_key != key:
