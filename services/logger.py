@@ -245,7 +245,7 @@ class LogRecorder:
     def _preview(self, message: Scan) -> NDArray[np.uint8]:
         if self._polar is None:
             self._polar = PolarToCartesian(self.preview_size, self._resolution)
-        return np.clip(self._polar(radar_scan_of(message)) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        return np.clip(self._polar(radar_scan_of(message, self._polar.reach)) * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
 def _report(stats: ServiceStats, recorder: LogRecorder, inbox: Inbox, log: RunLogWriter, scan_key: str) -> None:
