@@ -1,0 +1,72 @@
+"""One Kalman setting swept over drives, the filter alone: which value the drives' mean prefers.
+
+Usage: ``python benchmarks/filter_sweep.py NAME V[,V...] SEQ [SEQ ...]``
+
+NAME is a float field of ``[kalman]`` (``gyro_bias_noise``,
+``stationary_rate_noise``, ...). The default preset's registrations run once
+per drive; only the filter runs again for each value
+(:func:`fdrio.pipeline.offline.refuse`), so a sweep costs seconds per value.
+Printed: the KITTI drift of each value on each drive beside the gyro + radar
+baseline's, the mean over the drives, and on how many drives each value
+beats the baseline on both numbers. README ("Noise figures") quotes it.
+Choose by the mean of many drives, never by one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from fdrio.baselines.gyro_radar import run_gyro_radar
+from fdrio.config import FdrioConfig
+from fdrio.datasets.registry import open_sequence
+from fdrio.evaluation.kitti import default_step, evaluate_trajectory
+from fdrio.pipeline.offline import refuse, run_offline
+from fdrio.presets import DEFAULT_PRESET, apply_preset
+
+BASELINE = "baseline"
+
+
+def sweep(path: str, name: str, values: list[float]) -> dict[str, tuple[float, float]]:
+    """(t %, deg/100m) of the default with ``kalman.<name>`` at each value, and of the baseline."""
+    reader = open_sequence(path)
+    gt, step = reader.ground_truth(), default_step(reader.format_name)
+    if gt is None:
+        raise SystemExit(f"{path}: needs ground truth")
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    if not isinstance(getattr(config.kalman, name, None), float):
+        raise SystemExit(f"kalman.{name} is not a float setting of the default preset")
+    outputs = run_offline(reader, config, progress=False).radar_outputs
+    drift = {}
+    for value in values:
+        variant = dataclasses.replace(config, kalman=dataclasses.replace(config.kalman, **{name: value}))
+        metrics = evaluate_trajectory(gt, refuse(reader, variant, outputs).trajectory(), step=step)
+        drift[f"{value:g}"] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
+    metrics = evaluate_trajectory(gt, run_gyro_radar(reader).poses, step=step)
+    drift[BASELINE] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
+    return drift
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("name", help="a float field of [kalman]")
+    parser.add_argument("values", help="comma-separated values")
+    parser.add_argument("sequences", nargs="+")
+    args = parser.parse_args()
+    values = [float(v) for v in args.values.split(",")]
+    rows = {}
+    for path in args.sequences:
+        rows[path] = sweep(path, args.name, values)
+        print(f"{path}: " + "  ".join(f"{k} {t:.2f} / {r:.3f}" for k, (t, r) in rows[path].items()), flush=True)
+    columns = list(next(iter(rows.values())))
+    print("mean: " + "  ".join(
+        f"{k} {np.mean([row[k][0] for row in rows.values()]):.3f} / {np.mean([row[k][1] for row in rows.values()]):.4f}" for k in columns
+    ))
+    wins = {k: sum(row[k][0] < row[BASELINE][0] and row[k][1] < row[BASELINE][1] for row in rows.values()) for k in columns if k != BASELINE}
+    print(f"beats the baseline on both numbers, of {len(rows)} drives: " + ", ".join(f"{k} {n}" for k, n in wins.items()))
+
+
+if __name__ == "__main__":
+    main()

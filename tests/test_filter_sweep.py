@@ -1,0 +1,42 @@
+"""benchmarks/filter_sweep.py: a value equal to the default's gives the default's
+own drift (only the filter reruns), and a name that is no float setting is refused."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from fdrio.config import FdrioConfig
+from fdrio.datasets.registry import open_sequence
+from fdrio.evaluation.kitti import default_step, evaluate_trajectory
+from fdrio.pipeline.offline import run_offline
+from fdrio.presets import DEFAULT_PRESET, apply_preset
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "filter_sweep.py"
+
+
+@pytest.fixture(scope="module")
+def filter_sweep():
+    spec = importlib.util.spec_from_file_location("filter_sweep", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_default_value_reproduces_the_default_run_and_another_value_moves_it(filter_sweep, short_drives: dict[str, Path]) -> None:
+    path = short_drives["boreas"]
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    reader = open_sequence(path)
+    own = evaluate_trajectory(reader.ground_truth(), run_offline(reader, config, progress=False).trajectory, step=default_step(reader.format_name))
+    default = config.kalman.gyro_bias_noise
+    drift = filter_sweep.sweep(str(path), "gyro_bias_noise", [default, default * 1e4])
+    assert drift[f"{default:g}"] == (own.translation_error_percent, own.rotation_error_deg_per_100m)
+    assert drift[f"{default * 1e4:g}"] != drift[f"{default:g}"]
+    assert set(drift) == {f"{default:g}", f"{default * 1e4:g}", filter_sweep.BASELINE}
+
+
+def test_a_name_that_is_no_float_setting_is_refused(filter_sweep, short_drives: dict[str, Path]) -> None:
+    with pytest.raises(SystemExit, match="kalman.estimate_gyro_bias is not a float setting"):
+        filter_sweep.sweep(str(short_drives["boreas"]), "estimate_gyro_bias", [1.0])
