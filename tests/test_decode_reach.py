@@ -50,3 +50,13 @@ def test_a_scan_of_the_wrong_size_names_its_whole_size_whatever_the_reach(short_
     cut.write_bytes(encode_gray_png(image[:, :-5]))
     with pytest.raises(DatasetError, match=rf"{cut.name}: image is 400 x {image.shape[1] - 5}, a Boreas scan is 400 x {image.shape[1]}"):
         reader.decode_scan(cut.read_bytes(), cut, 50.0)
+
+
+def test_a_real_oxford_scan_decoded_to_the_reach_renders_the_same_image(oxford_tiny: Path) -> None:
+    reader = open_sequence(oxford_tiny)
+    config = apply_preset(FdrioConfig(), "refined")
+    front_end = RadarFrontEnd(config.radar, cart_resolution(config, reader.format_name))
+    path = reader.scan_paths()[0]
+    whole, near = reader.read_scan(path), reader.read_scan(path, front_end.reach)
+    assert 0 < near.n_bins < whole.n_bins
+    assert np.array_equal(front_end.cartesian(near), front_end.cartesian(whole))
