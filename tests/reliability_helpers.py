@@ -142,11 +142,11 @@ class StatusBoard:
         return status.counts.get(name, 0) if status else 0
 
 
-class SampleCounter:
-    """How many samples each key has carried, counted as they arrive. Why not
-    the status counts: those come once a second, and a fast machine finishes a
-    short drive's stage within that second; a kill that must land mid-stage
-    needs the news now."""
+class MessageCounter:
+    """How many messages each key has carried (a batch counts its members),
+    counted as they arrive. Why not the status counts: those come once a
+    second, and a fast machine runs a short drive's stage within that second;
+    a kill that must land mid-stage needs the news now."""
 
     def __init__(self, bus: Bus, *keys: str) -> None:
         self.counts = dict.fromkeys(keys, 0)
@@ -154,7 +154,7 @@ class SampleCounter:
             bus.subscribe(key, self._on)
 
     def _on(self, key: str, payload: bytes) -> None:
-        self.counts[key] = self.counts.get(key, 0) + 1
+        self.counts[key] = self.counts.get(key, 0) + len(m.decode_all(payload, key))
 
 
 def alive_pids(pids: list[int]) -> list[int]:

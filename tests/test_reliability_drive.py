@@ -11,7 +11,6 @@ import signal
 import threading
 import time
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -25,7 +24,7 @@ from fdrio.pipeline import Fusion, ImuEvent, ScanEvent, initial_pose, run_offlin
 from fdrio.presets import DEFAULT_PRESET
 from fdrio.services.launcher import launch
 from fdrio.supervise import command_line, descendants
-from reliability_helpers import SampleCounter, StatusBoard, alive_pids, raw_messages, service_pids, wait_until
+from reliability_helpers import MessageCounter, StatusBoard, alive_pids, raw_messages, service_pids, wait_until
 
 VEHICLE = "drive"
 #: end-point error the kills may add beyond the counterfactual run with the same
@@ -45,14 +44,17 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return simulate_sequence(config, tmp_path_factory.mktemp("drive"), "boreas", progress=False)
 
 
-@pytest.fixture(scope="module")
-def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
+def _write_config(path: Path, stream_extra: str = "") -> Path:
     # peer_timeout_s: a restart on a loaded machine can take longer than the default 30 s;
     # credit_runs: with the default 4 (a window of 64 scans) the replay sends 64 of the
-    # drive's 80 scans before the first kill can land, and the odometry is done before its own
-    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\ncredit_runs = 2\n')
+    # drive's 80 scans at once
+    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\ncredit_runs = 2\n{stream_extra}')
     return path
+
+
+@pytest.fixture(scope="module")
+def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _write_config(tmp_path_factory.mktemp("cfg") / "fdrio.toml")
 
 
 def _end_error(t: float, x: float, y: float, gt) -> float:
@@ -86,24 +88,21 @@ def _launch_watched(drive: Path, config_path: Path, tmp_path: Path) -> tuple[Bus
 def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Path, config_path: Path, tmp_path: Path) -> None:
     tester, board, runner, outcome = _launch_watched(drive, config_path, tmp_path)
     keys = m.Keys(VEHICLE)
-    samples = SampleCounter(tester, keys.scan, keys.odom_radar)
+    arrived = MessageCounter(tester, keys.scan, keys.pose, keys.odom_radar)
     orphans: dict[str, list[int]] = {}
     try:
         runner.start()
         # each is killed once it has done work that a restart must not lose or
         # repeat, and before its part of the run is done (a service killed after
-        # that is settled, not restarted: the next test). In the order the
-        # pipeline holds them back: the replay waits for the odometry's answers
-        # (its credit window), the fusion for the odometry's outputs; so the
-        # odometry, killed halfway through the drive, keeps the fusion from
-        # finishing until after the fusion's own kill.
-        progress: tuple[tuple[str, Callable[[], bool]], ...] = (
-            ("replay", lambda: samples.counts[keys.scan] >= 10),
-            ("radar_odometry", lambda: samples.counts[keys.odom_radar] >= 40),
-            ("fusion", lambda: board.count("fusion", "out") >= 1200),
-        )
-        for name, far_enough in progress:
-            wait_until(far_enough, 300, f"{name} to get far enough")
+        # that is settled, not restarted: the next test), on counts of the
+        # messages as they arrive. The replay first: it runs ahead. The odometry
+        # last, once the fusion is back (the replay pauses while a consumer is
+        # gone, so the odometry still has scans to come): killed right after the
+        # odometry's restart, the fusion would lose the IMU it held through the
+        # odometry's gap, a gap that neither sensor then bridges.
+        progress = (("replay", keys.scan, 10), ("fusion", keys.pose, 1200), ("radar_odometry", keys.odom_radar, 40))
+        for name, key, at_least in progress:
+            wait_until(lambda: arrived.counts[key] >= at_least, 300, f"{at_least} messages on {key}")
             below = _kill(name)
             assert name not in board.eos, f"{name} had finished its part before the kill: the test proves nothing"
             wait_until(lambda: name not in tester.alive().names(), 30, f"{name}'s token to go")
