@@ -697,8 +697,12 @@ class Bus:
 
     # --- status --------------------------------------------------------------
     def start_status(self, period: float = 1.0) -> None:
-        """Publish this service's status every ``period`` seconds (and at close)."""
+        """Publish this service's status now, then every ``period`` seconds (and
+        at close). Why now too: a run shorter than ``period`` (a short drive on
+        a fast machine) would otherwise end before the logger's first status,
+        whose last one at close comes after its file is finished."""
         self._status_pub = self.publisher(self.keys.status(self.service), control=True)
+        self.publish_status()
         self._status_thread = threading.Thread(target=self._status_loop, args=(period,), daemon=True)
         self._status_thread.start()
 
