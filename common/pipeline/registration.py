@@ -43,6 +43,10 @@ MAX_LOOKBACK = 4
 #: few numbers per scan, so the bound is for a caller that stops early)
 AHEAD_RUNS_PER_WORKER = 16
 
+#: a worker's task: its (index, path) scans, and the scans just before them
+#: where its first scan's partner may be (newest last)
+Run = tuple[list[tuple[int, Path]], list[tuple[int, Path]]]
+
 
 @dataclass(frozen=True)
 class ScanOutcome:
@@ -172,7 +176,7 @@ def register_sequence(
     return cast(Iterator[ScanOutcome], started)
 
 
-def _registered_here(worker: _Worker, runs: list[tuple[list[tuple[int, Path]], list[tuple[int, Path]]]], keep: int | None) -> Iterator[ScanOutcome]:
+def _registered_here(worker: _Worker, runs: list[Run], keep: int | None) -> Iterator[ScanOutcome]:
     for run, lookback in runs:
         yield from worker.register_run(run, lookback, keep)
 
@@ -182,7 +186,7 @@ def _registered_in_pool(
     config: FdrioConfig,
     resolution: float,
     gyro: GyroIntegral | None,
-    runs: list[tuple[list[tuple[int, Path]], list[tuple[int, Path]]]],
+    runs: list[Run],
     workers: int,
     keep: int | None,
 ) -> Iterator[ScanOutcome | None]:
