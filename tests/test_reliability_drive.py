@@ -44,17 +44,14 @@ def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return simulate_sequence(config, tmp_path_factory.mktemp("drive"), "boreas", progress=False)
 
 
-def _write_config(path: Path, stream_extra: str = "") -> Path:
+@pytest.fixture(scope="module")
+def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("cfg") / "fdrio.toml"
     # peer_timeout_s: a restart on a loaded machine can take longer than the default 30 s;
     # credit_runs: with the default 4 (a window of 64 scans) the replay sends 64 of the
     # drive's 80 scans at once
-    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\ncredit_runs = 2\n{stream_extra}')
+    path.write_text(f'preset = "{DEFAULT_PRESET}"\n[stream]\nvehicle = "{VEHICLE}"\nworkers = 2\npeer_timeout_s = 120.0\ncredit_runs = 2\n')
     return path
-
-
-@pytest.fixture(scope="module")
-def config_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _write_config(tmp_path_factory.mktemp("cfg") / "fdrio.toml")
 
 
 def _end_error(t: float, x: float, y: float, gt) -> float:
