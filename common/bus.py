@@ -31,6 +31,7 @@ import signal
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -47,6 +48,9 @@ MEMORY_WAIT_S = 3.0
 #: longest wait for the answers to a recall (zenoh ends it as soon as every holder
 #: answered, at once when there is none; a holder starved of CPU can take seconds)
 RECALL_TIMEOUT_S = 10.0
+#: payloads of one key a memory holds unchecked between two queries (the newest
+#: valid one answers; more than one so that a malformed newest leaves a good one)
+UNCHECKED_DEPTH = 8
 
 
 class BusError(RuntimeError):
@@ -508,35 +512,46 @@ class LatestValues:
     :meth:`Bus.recall` them under ``fdrio up``, docker compose and systemd
     alike. End-of-stream markers share one key, so the newest of each
     service is held.
+
+    Payloads are held as they arrive and checked only when asked for: the
+    store must be as new as the bus (a logger that lags behind what it writes
+    once answered a restarted fusion with a state seconds old, and the IMU
+    samples between were lost), and decoding every message on arrival would
+    cost the logger a second decode of each (a batch of 50 states: 0.7 ms).
+    A malformed payload never displaces the last good one.
     """
 
     def __init__(self) -> None:
         self._values: dict[tuple[str, str], bytes] = {}
+        self._unchecked: dict[str, deque[bytes]] = {}
         self._lock = threading.Lock()
 
     def push(self, key: str, payload: bytes) -> None:
-        """Hold ``payload`` if it is a valid message for ``key``: a malformed
-        one never displaces the last good one."""
-        try:
-            messages = decode_all(payload, key)
-        except MessageError:
-            return
-        self.keep(key, payload, messages[-1])
-
-    def keep(self, key: str, payload: bytes, message: Message) -> None:
-        """Hold ``payload``, already decoded (and so valid), whose last
-        message is ``message``: a service that decodes every message anyway
-        (the logger) feeds its memory this way instead of decoding each one twice."""
-        slot = message.source if isinstance(message, Eos) else ""
+        """Hold ``payload``, unchecked until the next query."""
         with self._lock:
-            self._values[(key, slot)] = payload
+            if (waiting := self._unchecked.get(key)) is None:
+                waiting = self._unchecked[key] = deque(maxlen=UNCHECKED_DEPTH)
+            waiting.append(payload)
+
+    def held(self) -> dict[tuple[str, str], bytes]:
+        """What a query would be answered from: (key, slot) -> payload, the
+        slot being the source of an end-of-stream marker and '' otherwise."""
+        with self._lock:
+            waiting, self._unchecked = self._unchecked, {}
+            for key, payloads in waiting.items():
+                for payload in payloads:  # oldest first: the newest valid one stays
+                    try:
+                        message = decode_all(payload, key)[-1]
+                    except MessageError:
+                        continue
+                    self._values[(key, message.source if isinstance(message, Eos) else "")] = payload
+            return dict(self._values)
 
     def on_query(self, query: Any) -> None:
         wanted = query.key_expr
-        with self._lock:
-            matches = [(k, v) for (k, _), v in self._values.items() if wanted.intersects(zenoh.KeyExpr(k))]
-        for key, payload in matches:
-            query.reply(key, payload)
+        for (key, _), payload in self.held().items():
+            if wanted.intersects(zenoh.KeyExpr(key)):
+                query.reply(key, payload)
 
 
 class Bus:
@@ -651,7 +666,7 @@ class Bus:
     def serve_latest(self, key_expr: str, *, subscribe: bool = True) -> LatestValues:
         """Hold the newest payload of every key under ``key_expr`` and answer
         :meth:`recall` queries with it (see :class:`LatestValues`);
-        ``subscribe=False``: the caller feeds it (:meth:`LatestValues.keep`)."""
+        ``subscribe=False``: the caller feeds it (:meth:`LatestValues.push`)."""
         store = LatestValues()
         if subscribe:
             self.subscribe(key_expr, store.push)

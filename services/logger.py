@@ -11,7 +11,8 @@ preview image. The fused events reach the viewer channels (``/tf``,
 at most ``stream.view_hz`` times a second between (:class:`ViewRate`); the raw
 channels hold every message. The logger also holds the run's memory (the
 newest message of every key, :class:`fdrio.bus.LatestValues`) for restarted
-services to recall, fed from the messages it records. The file is finished
+services to recall, fed as the messages arrive (not as they are written: a
+logger that lags behind would answer with an old state). The file is finished
 on the final end-of-stream marker (then the process exits 0, which tells the
 launcher it is done) and on SIGINT/SIGTERM. After the final marker it keeps
 recording for ``--drain-s`` (the services publish their final status just
@@ -35,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fdrio import __version__
-from fdrio.bus import Bus, Inbox, LatestValues, ServiceStats, add_bus_arguments, settings_from_args, stop_on_signals
+from fdrio.bus import Bus, Inbox, ServiceStats, add_bus_arguments, settings_from_args, stop_on_signals
 from fdrio.config import load_config
 from fdrio.datasets import constants
 from fdrio.datasets.png_fast import compile_decoder
@@ -108,9 +109,8 @@ class LogRecorder:
         preview_size: int = 320,
         image_size: int = 640,
         view_hz: float = 0.0,
-        memory: LatestValues | None = None,
     ) -> None:
-        """``view_hz``: see :class:`ViewRate`; ``memory``: fed every valid message recorded."""
+        """``view_hz``: see :class:`ViewRate`."""
         if preview_every < 0 or preview_size < 16:
             raise ValueError(f"preview_every must be >= 0 and preview_size >= 16, got {preview_every}, {preview_size}")
         self.log = log
@@ -125,7 +125,6 @@ class LogRecorder:
         #: one rate per fused type: a batch of states comes before its poses,
         #: and the same times give both the same choice
         self.views = {State: ViewRate(view_hz), Pose: ViewRate(view_hz)}
-        self.memory = memory
         self._trail: deque[tuple[float, float, float]] = deque(maxlen=TRAIL_SCANS)
         self.received = 0
         self.poses = 0
@@ -163,8 +162,6 @@ class LogRecorder:
             self.log.raw(key, payload, time_ns, schema, received_ns)
             for message in messages:
                 self._route(message)
-        if newest is not None and self.memory is not None:
-            self.memory.keep(key, payload, newest)
         return newest is not None and is_final_eos(newest)
 
     def close(self) -> None:
@@ -282,7 +279,7 @@ def run(args: argparse.Namespace) -> int:
             live = config.stream.mode == "live"
             bounds = {keys.scan: LIVE_SCANS_QUEUED, **dict.fromkeys((keys.imu, keys.state, keys.pose, keys.odom_radar), LIVE_MESSAGES_QUEUED)}
             inbox = bus.inbox(keys.all, bounds=bounds if live else None)
-            recorder.memory = bus.serve_latest(keys.all, subscribe=False)  # what a restarted service recalls
+            bus.serve_latest(keys.all)  # what a restarted service recalls
             if recorder.preview_every:
                 compile_decoder()  # now, not at the first preview (about 1 s, while messages queue)
             bus.announce()

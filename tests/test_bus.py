@@ -5,10 +5,11 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
 from fdrio import messages as m
-from fdrio.bus import Bus, BusError, BusSettings, Latest, free_port, loopback
+from fdrio.bus import UNCHECKED_DEPTH, Bus, BusError, BusSettings, Latest, LatestValues, free_port, loopback
 
 
 @pytest.fixture()
@@ -102,6 +103,28 @@ def test_latest_keeps_the_newest_and_counts_what_it_overwrote() -> None:
     assert slot.get(0.0) == ("k", bytes([4]))
     assert slot.dropped == 4
     assert slot.get(0.01) is None
+
+
+def _held(memory: LatestValues) -> dict[tuple[str, str], m.Message]:
+    return {slot: m.decode_all(payload)[-1] for slot, payload in memory.held().items()}
+
+
+def test_the_memory_answers_the_newest_valid_payload_of_each_key_and_each_ended_stream() -> None:
+    keys = m.Keys("t")
+    memory = LatestValues()
+    for seq in range(3 * UNCHECKED_DEPTH):  # more than it holds unchecked: the newest still wins
+        memory.push(keys.imu, m.encode_batch([m.Imu(2 * seq + k, 1.0 + seq, 0.0, 0.0, 0.0, 0) for k in range(2)]))
+    memory.push(keys.eos, m.encode(m.Eos(0, 5.0, "replay", {})))
+    memory.push(keys.eos, m.encode(m.Eos(0, 6.0, "radar_odometry", {})))
+    held = _held(memory)
+    assert held[(keys.imu, "")].seq == 2 * (3 * UNCHECKED_DEPTH - 1) + 1  # a batch: its last message
+    assert {slot for key, slot in held if key == keys.eos} == {"replay", "radar_odometry"}
+    memory.push(keys.imu, b"\x93not a message")  # malformed: never displaces the good one, then or later
+    memory.push(keys.imu, m.encode(m.State(0, 1.0, np.zeros(5), "imu", np.eye(5), 0.0)))  # a state is not an IMU sample
+    assert _held(memory)[(keys.imu, "")].seq == held[(keys.imu, "")].seq
+    assert _held(memory)[(keys.imu, "")].seq == held[(keys.imu, "")].seq
+    memory.push(keys.imu, m.encode(m.Imu(999, 99.0, 0.0, 0.0, 0.0, 0)))
+    assert _held(memory)[(keys.imu, "")].seq == 999
 
 
 def test_a_missing_zenoh_config_file_is_named(tmp_path) -> None:

@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 import pytest
 from fdrio import messages as m
-from fdrio.bus import LatestValues
 from fdrio.datasets.registry import open_sequence
 from fdrio.mcaplog import (
     POSE_TOPIC,
@@ -125,10 +124,10 @@ def _viewer_channels(path: Path) -> dict[str, list[bytes]]:
     return out
 
 
-def _record_fused(path: Path, batch: int, memory: LatestValues | None = None) -> LogRecorder:
+def _record_fused(path: Path, batch: int) -> LogRecorder:
     """A log of an init and 40 fused events, sent as the fusion sends them:
     ``batch`` events' states in one message, then their poses."""
-    recorder = LogRecorder(RunLogWriter(path), view_hz=20.0, memory=memory)
+    recorder = LogRecorder(RunLogWriter(path), view_hz=20.0)
     recorder.record(KEYS.init, m.encode(_init()))
     events = _fused_events(40)
     for i in range(0, len(events), batch):
@@ -142,15 +141,12 @@ def _record_fused(path: Path, batch: int, memory: LatestValues | None = None) ->
 @pytest.mark.parametrize("batch", [1, 10], ids=["one by one", "in batches"])
 def test_viewer_channels_follow_the_view_rate_and_the_raw_channels_keep_every_event(tmp_path: Path, batch: int) -> None:
     path = tmp_path / "run.mcap"
-    memory = LatestValues()
-    recorder = _record_fused(path, batch, memory)
+    recorder = _record_fused(path, batch)
     topics = _topics(path)
     assert topics[KEYS.state] == topics[KEYS.pose] == 40 // batch and recorder.poses == 40
     # view: 0, 0.05, 0.07 (radar), 0.12, 0.17 (radar), 0.22, 0.27 (radar), 0.32, 0.37 (radar)
     assert topics[POSE_TOPIC] == topics[TF_TOPIC] == topics[STATE_TOPIC] == topics[ODOM_TOPIC] == 9
     assert recorder.ros.unpaired == 0  # every viewed pose found its event's state
-    recalled = {key: m.decode_all(payload)[-1] for (key, _), payload in memory._values.items()}
-    assert recalled[KEYS.pose].seq == 39 and recalled[KEYS.init].sequence == "seq"  # the memory holds the newest
     assert [p.seq for msg in RunLogReader(path).messages([KEYS.pose]) for p in m.decode_all(msg.data)] == list(range(40))
 
 
@@ -285,6 +281,37 @@ def test_logger_over_zenoh_records_a_run_and_exits_at_end_of_stream(tmp_path: Pa
     assert json.loads(run.metadata["config"])["radar"]["image_size"] == 640
     poses = read_poses(path)
     np.testing.assert_array_equal(poses.y, [p.y for p in _poses(40)])
+
+
+#: the logger service with every record slowed to RECORD_S: a logger that lags behind the bus
+RECORD_S = 0.5
+_SLOW_LOGGER = (
+    "import sys, time; from fdrio.services import logger; record = logger.LogRecorder.record; "
+    f"logger.LogRecorder.record = lambda self, *a: (time.sleep({RECORD_S}), record(self, *a))[1]; "
+    "sys.exit(logger.main(sys.argv[1:]))"
+)
+
+
+def test_a_lagging_logger_answers_recalls_with_the_newest_message_not_the_newest_written(tmp_path: Path, hub) -> None:
+    bus, endpoint = hub
+    logger = subprocess.Popen(
+        [sys.executable, "-c", _SLOW_LOGGER, "--out", str(tmp_path / "run.mcap"), "--vehicle", "t1", "--connect", endpoint],
+        stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        bus.wait_for(["logger"], timeout=30)
+        bus.wait_for_memory()
+        poses = bus.publisher(KEYS.pose)
+        sent = time.monotonic()
+        for pose in _poses(20):
+            poses.put(pose)
+        # writing the 20 takes the logger 10 s; a memory fed as it writes answers seq 19 only then
+        while (newest := bus.recall_message(KEYS.pose)) is None or newest.seq < 19:
+            assert time.monotonic() - sent < 20 * RECORD_S * 0.8, f"still {newest}: the memory follows the writing"
+            time.sleep(0.05)
+    finally:
+        logger.kill()
+        logger.wait(10)
 
 
 def test_logger_finishes_the_file_on_sigterm(tmp_path: Path, hub) -> None:
