@@ -36,6 +36,7 @@ from .datasets.base import RadarScan
 from .datasets.constants import OXFORD
 from .presets import DEFAULT_PRESET, apply_preset
 from .radar.odometry import RadarFrontEnd
+from .supervise import fork_pool
 
 #: simulated scans used when no real data is there (consecutive, one drive)
 _SIM_SCANS = 3
@@ -257,11 +258,9 @@ def decode_rate(paths: list[Path], workers: int) -> float:
     """Scans per second that ``workers`` processes reach doing nothing but
     ``cv2.imread`` on ``paths`` (each its contiguous share): the floor of
     loading, against which a whole run is measured."""
-    import multiprocessing
-
     shares = [paths[i::workers] for i in range(workers)]
     start = time.perf_counter()
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
+    with fork_pool(workers) as pool:
         pool.map(_decode_only, shares)
     return len(paths) / (time.perf_counter() - start)
 

@@ -13,6 +13,8 @@ of it about the method or the transport.
   retries, exponential back-off, as systemd's ``Restart=on-failure`` with
   ``StartLimitBurst`` and compose's ``restart: on-failure``) and stops them
   all in order.
+* :func:`fork_pool` and :func:`default_sigterm`: workers that SIGTERM ends,
+  whatever handler their parent installed.
 * :func:`descendants` and :func:`rss_bytes` read ``/proc`` (Linux).
 """
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing
+import multiprocessing.pool
 import os
 import signal
 import subprocess
@@ -50,6 +53,27 @@ def _arm_parent_death_signal(sig: int) -> bool:
         return int(libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)) == 0
     except (OSError, AttributeError):
         return False
+
+
+def default_sigterm() -> None:
+    """Let SIGTERM end this process (a forked worker), whatever handler its
+    parent had.
+
+    Why: a forked worker inherits its parent's Python signal handlers, and
+    ``multiprocessing.Pool`` ends its workers with SIGTERM (``terminate``, at
+    the end of a ``with Pool`` block) while it holds the lock of their task
+    queue. A worker whose handler only sets a flag (a service's
+    ``stop_on_signals``) goes on waiting for that lock for ever, and the
+    pool's exit waits for the worker: a fresh-clone test run hung so in the
+    simulator's pool, after a test had run ``ray.init`` in-process (Ray's
+    driver installs its own SIGTERM handler). Use it as, or in, a pool's
+    ``initializer``."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def fork_pool(workers: int) -> multiprocessing.pool.Pool:
+    """A pool of ``workers`` forked processes that SIGTERM ends (see :func:`default_sigterm`)."""
+    return multiprocessing.get_context("fork").Pool(workers, initializer=default_sigterm)
 
 
 def exit_with_parent(parent_pid: int | None = None, sig: int = signal.SIGKILL) -> None:

@@ -7,7 +7,9 @@ import contextlib
 import csv
 import io
 import json
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -20,6 +22,17 @@ from fdrio.datasets.base import DatasetError, PoseSeries
 from fdrio.evaluation import benchmark
 from fdrio.evaluation.benchmark import FAILED, NOT_EVALUATED, OK, SequenceOutcome
 from fdrio.evaluation.kitti import evaluate_trajectory
+
+
+@contextlib.contextmanager
+def sigterm_kept() -> Iterator[None]:
+    """``ray.init`` installs its driver's SIGTERM handler in this process (even
+    when it finds no cluster); the rest of the suite gets the handler back."""
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def touch(path: Path, text: str = "") -> None:
@@ -106,7 +119,7 @@ def test_ray_missing_says_how_to_install_it(tmp_path: Path, monkeypatch) -> None
 
 def test_no_ray_cluster_at_the_address_is_a_clear_error(monkeypatch) -> None:
     monkeypatch.delenv("RAY_ADDRESS", raising=False)  # 'auto' would otherwise follow it
-    with pytest.raises(benchmark.BenchmarkError, match="--ray auto: Could not find any running Ray instance"):
+    with sigterm_kept(), pytest.raises(benchmark.BenchmarkError, match="--ray auto: Could not find any running Ray instance"):
         next(benchmark.run_on_ray([], "auto"))
 
 
@@ -132,7 +145,8 @@ def local_run(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
 @pytest.fixture(scope="module")
 def ray_run(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
     out = tmp_path_factory.mktemp("ray")
-    return out, *_benchmark(dataset, out, ["--ray", "local"])
+    with sigterm_kept():
+        return out, *_benchmark(dataset, out, ["--ray", "local"])
 
 
 def _benchmark(root: Path, out: Path, how: list[str]) -> tuple[int, str]:

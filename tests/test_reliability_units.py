@@ -24,7 +24,7 @@ from fdrio.pipeline import Fusion, ImuEvent
 from fdrio.pipeline.gaps import SequenceGaps
 from fdrio.radar.odometry import RadarMeasurement, Registration
 from fdrio.services.launcher import log_files
-from fdrio.supervise import RestartPolicy, Supervisor, descendants
+from fdrio.supervise import RestartPolicy, Supervisor, descendants, fork_pool
 from reliability_helpers import hub_on_free_port
 
 POOL_SCRIPT = """
@@ -99,6 +99,20 @@ def _run_until_settled(supervisor: Supervisor, came_up=lambda name: True, timeou
             return
         time.sleep(0.02)
     raise AssertionError("the supervisor did not settle")
+
+
+def test_pool_workers_end_on_sigterm_whatever_handler_their_parent_installed() -> None:
+    """A parent whose SIGTERM handler only sets a flag (as a service's, or as
+    Ray's driver's raises SystemExit) must not hand it to workers that the
+    pool ends with SIGTERM: the pool's exit would wait for ever."""
+    flagged: list[int] = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: flagged.append(signum))
+    try:
+        with fork_pool(2) as pool:
+            handlers = pool.map(signal.getsignal, [signal.SIGTERM] * 4)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert handlers == [signal.SIG_DFL] * 4 and flagged == []
 
 
 def test_supervisor_restarts_a_failure_and_leaves_a_finished_process_alone(tmp_path: Path) -> None:

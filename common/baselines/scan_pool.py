@@ -22,6 +22,7 @@ from typing import Callable, Generic, Iterator, TypeVar
 
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..datasets.png import load_decoder_before_fork
+from ..supervise import default_sigterm
 
 T = TypeVar("T")
 #: builds, in each worker, the function applied to every decoded scan
@@ -43,6 +44,7 @@ class Loaded(Generic[T]):
 
 def _init_worker(reader: SequenceReader, factory: TransformFactory) -> None:
     global _worker
+    default_sigterm()
     _worker = (reader, factory())
 
 

@@ -32,7 +32,7 @@ from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
-from ..supervise import exit_with_parent
+from ..supervise import default_sigterm, exit_with_parent
 
 #: scans per run handed to a worker: the seam's duplicate decode costs 1/RUN_LENGTH
 #: (whole heading blocks, so that a run starts its own chain of headings)
@@ -139,6 +139,7 @@ _worker: _Worker | None = None
 def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
     global _worker
     exit_with_parent()  # a worker never outlives its run, even one killed with SIGKILL
+    default_sigterm()
     _worker = _Worker(reader, config, resolution, gyro)
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
 import re
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from typing import Iterator
 import numpy as np
 
 from .. import __version__
+from ..supervise import fork_pool
 from ..datasets.base import SIMULATED_MARKER, ImuSeries, PoseSeries, RadarScan
 from ..datasets.constants import (
     BOREAS_IMU_HZ,
@@ -172,7 +172,7 @@ def _scans(sim: Simulation, workers: int) -> Iterator[RadarScan]:
         return
     _ACTIVE = sim  # inherited by the forked workers, never pickled
     try:
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        with fork_pool(workers) as pool:
             yield from pool.imap(_render_one, range(sim.n_scans), chunksize=2)
     finally:
         _ACTIVE = None
