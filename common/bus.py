@@ -49,7 +49,8 @@ MEMORY_WAIT_S = 3.0
 #: answered, at once when there is none; a holder starved of CPU can take seconds)
 RECALL_TIMEOUT_S = 10.0
 #: payloads of one key a memory holds unchecked between two queries (the newest
-#: valid one answers; more than one so that a malformed newest leaves a good one)
+#: valid one answers; more than one so that a malformed newest leaves a good one;
+#: for the scans, about 1.4 MB each, up to 11 MB held)
 UNCHECKED_DEPTH = 8
 
 
@@ -663,13 +664,11 @@ class Bus:
         return PeerWatch(self.alive(), services, self.stats, timeout_s)
 
     # --- memory of the bus -----------------------------------------------------
-    def serve_latest(self, key_expr: str, *, subscribe: bool = True) -> LatestValues:
-        """Hold the newest payload of every key under ``key_expr`` and answer
-        :meth:`recall` queries with it (see :class:`LatestValues`);
-        ``subscribe=False``: the caller feeds it (:meth:`LatestValues.push`)."""
+    def serve_latest(self, key_expr: str) -> LatestValues:
+        """Hold the newest payload of every key under ``key_expr``, as it
+        arrives, and answer :meth:`recall` queries with it (see :class:`LatestValues`)."""
         store = LatestValues()
-        if subscribe:
-            self.subscribe(key_expr, store.push)
+        self.subscribe(key_expr, store.push)
         self._declared.append(self._session.declare_queryable(key_expr, store.on_query, complete=False))
         return store
 
@@ -700,15 +699,20 @@ class Bus:
                 return reply.ok.payload.to_bytes()
         return None
 
-    def recall_message(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> Message | None:
-        """:meth:`recall`, decoded: the newest message (of a batch, its last;
-        ``None`` also when the answer is not a valid message for that key: a
-        foreign store's)."""
+    def recall_messages(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> list[Message]:
+        """:meth:`recall`, decoded: the newest payload's messages (a batch's
+        all, in order; none also when the answer is not a valid message for
+        that key: a foreign store's)."""
         payload = self.recall(key, timeout)
         try:
-            return None if payload is None else decode_all(payload, key)[-1]
+            return [] if payload is None else decode_all(payload, key)
         except MessageError:
-            return None
+            return []
+
+    def recall_message(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> Message | None:
+        """The newest message :meth:`recall_messages` finds (of a batch, its last), or None."""
+        messages = self.recall_messages(key, timeout)
+        return messages[-1] if messages else None
 
     # --- status --------------------------------------------------------------
     def start_status(self, period: float = 1.0) -> None:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -111,10 +112,10 @@ class _Fuser:
             if message.source == "replay":
                 self.sent = message.counts
 
-    def resume(self, init: Init, state: State, pose: Pose, status: Status | None) -> None:
-        """Go on where this service's previous life stopped: from its last
-        published state and pose (the pose's time, where the two differ by
-        the one event the crash cut short), with its counters."""
+    def resume(self, init: Init, state: State, pose: Pose, next_seq: int, status: Status | None) -> None:
+        """Go on where this service's previous life stopped: from the state
+        and pose it published for one event (:func:`matched_event`; the pose's
+        time, should they differ), numbering on from ``next_seq``, with its counters."""
         for name, value in (status.counts if status is not None else {}).items():
             self.stats.set(name, value)
         self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
@@ -123,7 +124,7 @@ class _Fuser:
         self.last_t = pose.t
         self.imu = SequenceGaps("imu", state.imu_seq, pose.t)
         self.radar = SequenceGaps("radar", state.radar_seq, state.radar_t)
-        self.out.state.sent = self.out.pose.sent = max(state.seq, pose.seq) + 1
+        self.out.state.sent = self.out.pose.sent = next_seq
         self.stats.add("resumed")
         self.stats.state = "running"
 
@@ -183,16 +184,37 @@ class _Fuser:
         return counts
 
 
-def _resume_point(bus: Bus) -> tuple[Init, State, Pose, Status | None] | None:
-    """What a restarted fusion goes on from: the run's init and this
-    service's last state and pose (finite ones), and its last status."""
-    init, state, pose = (bus.recall_message(key) for key in (bus.keys.init, bus.keys.state, bus.keys.pose))
-    if not (isinstance(init, Init) and isinstance(state, State) and isinstance(pose, Pose)):
+def matched_event(states: Sequence[State], poses: Sequence[Pose]) -> tuple[State, Pose]:
+    """The state and the pose of one event: the newest event both batches hold
+    (else the newest of each).
+
+    Why: an event's state and pose leave in two messages (a batch of states,
+    then one of poses), so a kill between them leaves the newest state up to
+    a batch ahead of the newest pose. Resuming from that state counted the
+    events between as fused although no pose was published for them (a kill
+    test's run: 2 of its 80 scans neither in a pose nor counted lost); from
+    the matched event they are counted lost."""
+    by_seq = {pose.seq: pose for pose in poses}
+    for state in reversed(states):
+        if state.seq in by_seq:
+            return state, by_seq[state.seq]
+    return states[-1], poses[-1]
+
+
+def _resume_point(bus: Bus) -> tuple[Init, State, Pose, int, Status | None] | None:
+    """What a restarted fusion goes on from: the run's init, this service's
+    last state and pose of one event (finite ones), the next sequence number
+    (after every one published), and its last status."""
+    init = bus.recall_message(bus.keys.init)
+    states = [s for s in bus.recall_messages(bus.keys.state) if isinstance(s, State)]
+    poses = [p for p in bus.recall_messages(bus.keys.pose) if isinstance(p, Pose)]
+    if not (isinstance(init, Init) and states and poses):
         return None
+    state, pose = matched_event(states, poses)
     if not (np.isfinite(state.state).all() and np.isfinite([pose.t, pose.x, pose.y, pose.yaw]).all()):
         return None
     status = bus.recall_message(bus.keys.status("fusion"))
-    return init, state, pose, status if isinstance(status, Status) else None
+    return init, state, pose, max(states[-1].seq, poses[-1].seq) + 1, status if isinstance(status, Status) else None
 
 
 def _catch_up(bus: Bus, fuser: _Fuser) -> None:

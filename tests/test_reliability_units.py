@@ -23,6 +23,7 @@ from fdrio.mcaplog import RunLogReader, RunLogWriter, unused_path
 from fdrio.pipeline import Fusion, ImuEvent
 from fdrio.pipeline.gaps import SequenceGaps
 from fdrio.radar.odometry import RadarMeasurement, Registration
+from fdrio.services.fusion import matched_event
 from fdrio.services.launcher import log_files
 from fdrio.supervise import RestartPolicy, Supervisor, descendants, fork_pool
 from reliability_helpers import hub_on_free_port
@@ -215,6 +216,23 @@ def test_resume_restores_the_published_states_and_gyro_bias() -> None:
     assert fusion.trajectory().x[-1] == 3.0
     fusion.resume(6.0, (3.0, 4.0, 0.5), np.array([1.0, 0.1, 0.2, 0.0, 0.0]), gyro_bias=0.0041)
     assert fusion.filter.gyro_bias == 0.0041  # the bias is not observable while moving: it must survive a restart
+
+
+def _published(seqs: range) -> tuple[list[m.State], list[m.Pose]]:
+    states = [m.State(k, 1.0 + k, np.zeros(5), "imu", np.eye(5), 0.0, k, 0, 0.0) for k in seqs]
+    return states, [m.Pose(k, 1.0 + k, float(k), 0.0, 0.0, "imu") for k in seqs]
+
+
+def test_a_restart_resumes_from_the_newest_event_whose_state_and_pose_were_both_published() -> None:
+    states, poses = _published(range(10, 20))
+    # killed between a batch of states and its poses: the poses stop at seq 14
+    state, pose = matched_event(states, poses[:5])
+    assert state.seq == pose.seq == 14 and state.imu_seq == 14
+    state, pose = matched_event(states[:3], poses)  # the other way round too
+    assert state.seq == pose.seq == 12
+    later_states, _ = _published(range(30, 35))  # no event in common: the newest of each, as before
+    state, pose = matched_event(later_states, poses)
+    assert (state.seq, pose.seq) == (34, 19)
 
 
 def _raw(message: m.Message, **changes) -> bytes:

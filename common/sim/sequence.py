@@ -28,7 +28,6 @@ from typing import Iterator
 import numpy as np
 
 from .. import __version__
-from ..supervise import fork_pool
 from ..datasets.base import SIMULATED_MARKER, ImuSeries, PoseSeries, RadarScan
 from ..datasets.constants import (
     BOREAS_IMU_HZ,
@@ -40,6 +39,7 @@ from ..datasets.constants import (
     NAVTECH_ENCODER_SIZE,
     RadarGeometry,
 )
+from ..supervise import fork_pool
 from .config import SimConfig
 from .imu import simulate_imu
 from .render import render_scan
