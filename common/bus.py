@@ -49,9 +49,11 @@ MEMORY_WAIT_S = 3.0
 #: answered, at once when there is none; a holder starved of CPU can take seconds)
 RECALL_TIMEOUT_S = 10.0
 #: payloads of one key a memory holds unchecked between two queries (the newest
-#: valid one answers; more than one so that a malformed newest leaves a good one;
+#: valid ones are kept; more than one so that a malformed newest leaves good ones;
 #: for the scans, about 1.4 MB each, up to 11 MB held)
 UNCHECKED_DEPTH = 8
+#: valid payloads of one key a memory holds and answers (see :class:`LatestValues`)
+HELD_DEPTH = 2
 
 
 class BusError(RuntimeError):
@@ -502,8 +504,8 @@ def peer_limit(stream: StreamConfig) -> float | None:
 
 
 class LatestValues:
-    """The newest payload of every key under a key expression, answered to
-    queries: a zenoh storage of depth one.
+    """The newest payloads of every key under a key expression, answered to
+    queries: a zenoh storage of depth :data:`HELD_DEPTH`.
 
     Why: a service restarted in the middle of a run needs what was said once
     at its start (the ``init`` message) and where the others have got to (the
@@ -512,18 +514,21 @@ class LatestValues:
     anyway) and the replay one for its ``init``, so a restarted service can
     :meth:`Bus.recall` them under ``fdrio up``, docker compose and systemd
     alike. End-of-stream markers share one key, so the newest of each
-    service is held.
+    service is held. Why two of the others: an event's state and pose leave
+    in two batches, so a fusion killed between them has published a newest
+    state batch whose poses never left; the batch before is the newest
+    event that both hold (:func:`fdrio.services.fusion.matched_event`).
 
     Payloads are held as they arrive and checked only when asked for: the
     store must be as new as the bus (a logger that lags behind what it writes
     once answered a restarted fusion with a state seconds old, and the IMU
     samples between were lost), and decoding every message on arrival would
     cost the logger a second decode of each (a batch of 50 states: 0.7 ms).
-    A malformed payload never displaces the last good one.
+    A malformed payload never displaces a good one.
     """
 
     def __init__(self) -> None:
-        self._values: dict[tuple[str, str], bytes] = {}
+        self._values: dict[tuple[str, str], deque[bytes]] = {}
         self._unchecked: dict[str, deque[bytes]] = {}
         self._lock = threading.Lock()
 
@@ -534,25 +539,30 @@ class LatestValues:
                 waiting = self._unchecked[key] = deque(maxlen=UNCHECKED_DEPTH)
             waiting.append(payload)
 
-    def held(self) -> dict[tuple[str, str], bytes]:
-        """What a query would be answered from: (key, slot) -> payload, the
-        slot being the source of an end-of-stream marker and '' otherwise."""
+    def held(self) -> dict[tuple[str, str], list[bytes]]:
+        """What a query is answered from: (key, slot) -> payloads, oldest
+        first; the slot is the source of an end-of-stream marker (one held
+        each) and '' otherwise (:data:`HELD_DEPTH` held)."""
         with self._lock:
             waiting, self._unchecked = self._unchecked, {}
             for key, payloads in waiting.items():
-                for payload in payloads:  # oldest first: the newest valid one stays
+                for payload in payloads:  # oldest first: the newest valid ones stay
                     try:
                         message = decode_all(payload, key)[-1]
                     except MessageError:
                         continue
-                    self._values[(key, message.source if isinstance(message, Eos) else "")] = payload
-            return dict(self._values)
+                    slot = message.source if isinstance(message, Eos) else ""
+                    if (kept := self._values.get((key, slot))) is None:
+                        kept = self._values[(key, slot)] = deque(maxlen=1 if slot else HELD_DEPTH)
+                    kept.append(payload)
+            return {slot: list(payloads) for slot, payloads in self._values.items()}
 
     def on_query(self, query: Any) -> None:
         wanted = query.key_expr
-        for (key, _), payload in self.held().items():
+        for (key, _), payloads in self.held().items():
             if wanted.intersects(zenoh.KeyExpr(key)):
-                query.reply(key, payload)
+                for payload in payloads:
+                    query.reply(key, payload)
 
 
 class Bus:
@@ -684,33 +694,34 @@ class Bus:
         return holder in alive.names()
 
     def recall_all(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> list[bytes]:
-        """Every payload held for ``key`` (the end-of-stream markers: one per service)."""
+        """Every payload held for ``key``, each holder's oldest first (the
+        end-of-stream markers: one per service). Declare the subscriptions
+        first, so nothing published meanwhile falls between the answer and
+        them, and call :meth:`wait_for_memory` once before."""
         # no consolidation: zenoh would otherwise keep one reply per key
         replies = self._session.get(key, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
         return [reply.ok.payload.to_bytes() for reply in replies if reply.ok is not None]
 
     def recall(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> bytes | None:
         """The newest payload on ``key`` that a :meth:`serve_latest` holds
-        (``None``: nobody holds one). Declare the subscriptions first, so
-        nothing published meanwhile falls between the answer and them, and
-        call :meth:`wait_for_memory` once before."""
-        for reply in self._session.get(key, timeout=timeout):
-            if reply.ok is not None:
-                return reply.ok.payload.to_bytes()
-        return None
+        (``None``: nobody holds one); see :meth:`recall_all`."""
+        held = self.recall_all(key, timeout)
+        return held[-1] if held else None
 
     def recall_messages(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> list[Message]:
-        """:meth:`recall`, decoded: the newest payload's messages (a batch's
-        all, in order; none also when the answer is not a valid message for
-        that key: a foreign store's)."""
-        payload = self.recall(key, timeout)
-        try:
-            return [] if payload is None else decode_all(payload, key)
-        except MessageError:
-            return []
+        """:meth:`recall_all`, decoded: the messages of every payload held, in
+        order (a batch gives all of its own; a payload that is not a valid
+        message for that key, a foreign store's, gives none)."""
+        messages: list[Message] = []
+        for payload in self.recall_all(key, timeout):
+            try:
+                messages.extend(decode_all(payload, key))
+            except MessageError:
+                continue
+        return messages
 
     def recall_message(self, key: str, timeout: float = RECALL_TIMEOUT_S) -> Message | None:
-        """The newest message :meth:`recall_messages` finds (of a batch, its last), or None."""
+        """The newest message :meth:`recall_messages` finds, or None."""
         messages = self.recall_messages(key, timeout)
         return messages[-1] if messages else None
 

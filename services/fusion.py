@@ -189,11 +189,13 @@ def matched_event(states: Sequence[State], poses: Sequence[Pose]) -> tuple[State
     (else the newest of each).
 
     Why: an event's state and pose leave in two messages (a batch of states,
-    then one of poses), so a kill between them leaves the newest state up to
-    a batch ahead of the newest pose. Resuming from that state counted the
-    events between as fused although no pose was published for them (a kill
-    test's run: 2 of its 80 scans neither in a pose nor counted lost); from
-    the matched event they are counted lost."""
+    then one of poses), so a kill between them leaves the newest state a
+    batch ahead of the newest pose. Resuming from that state counted the
+    events between as fused although no pose was published for them (kill
+    test runs: 1 or 2 of their 80 scans neither in a pose nor counted lost);
+    from the matched event they are counted lost. The bus's memory holds the
+    two newest batches of each key (:class:`fdrio.bus.LatestValues`), so the
+    batch before the cut is there to match."""
     by_seq = {pose.seq: pose for pose in poses}
     for state in reversed(states):
         if state.seq in by_seq:

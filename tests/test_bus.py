@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fdrio import messages as m
-from fdrio.bus import UNCHECKED_DEPTH, Bus, BusError, BusSettings, Latest, LatestValues, free_port, loopback
+from fdrio.bus import HELD_DEPTH, UNCHECKED_DEPTH, Bus, BusError, BusSettings, Latest, LatestValues, free_port, loopback
 
 
 @pytest.fixture()
@@ -106,7 +106,8 @@ def test_latest_keeps_the_newest_and_counts_what_it_overwrote() -> None:
 
 
 def _held(memory: LatestValues) -> dict[tuple[str, str], m.Message]:
-    return {slot: m.decode_all(payload)[-1] for slot, payload in memory.held().items()}
+    """The newest message of each slot."""
+    return {slot: m.decode_all(payloads[-1])[-1] for slot, payloads in memory.held().items()}
 
 
 def test_the_memory_answers_the_newest_valid_payload_of_each_key_and_each_ended_stream() -> None:
@@ -125,6 +126,10 @@ def test_the_memory_answers_the_newest_valid_payload_of_each_key_and_each_ended_
     assert _held(memory)[(keys.imu, "")].seq == held[(keys.imu, "")].seq
     memory.push(keys.imu, m.encode(m.Imu(999, 99.0, 0.0, 0.0, 0.0, 0)))
     assert _held(memory)[(keys.imu, "")].seq == 999
+    # the newest HELD_DEPTH valid payloads of a key are answered, oldest first; one marker per ended stream
+    kept = memory.held()
+    assert [m.decode_all(p)[-1].seq for p in kept[(keys.imu, "")]] == [held[(keys.imu, "")].seq, 999][-HELD_DEPTH:]
+    assert len(kept[(keys.eos, "replay")]) == len(kept[(keys.eos, "radar_odometry")]) == 1
 
 
 def test_a_missing_zenoh_config_file_is_named(tmp_path) -> None:

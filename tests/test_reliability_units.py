@@ -225,12 +225,13 @@ def _published(seqs: range) -> tuple[list[m.State], list[m.Pose]]:
 
 def test_a_restart_resumes_from_the_newest_event_whose_state_and_pose_were_both_published() -> None:
     states, poses = _published(range(10, 20))
-    # killed between a batch of states and its poses: the poses stop at seq 14
+    # killed between a batch of states (15 to 19) and its poses: the memory holds
+    # the two newest batches of each key, and the poses stop with the batch before
     state, pose = matched_event(states, poses[:5])
     assert state.seq == pose.seq == 14 and state.imu_seq == 14
-    state, pose = matched_event(states[:3], poses)  # the other way round too
-    assert state.seq == pose.seq == 12
-    later_states, _ = _published(range(30, 35))  # no event in common: the newest of each, as before
+    state, pose = matched_event(states[:5], poses)  # the other way round too
+    assert state.seq == pose.seq == 14
+    later_states, _ = _published(range(30, 35))  # no event in common: the newest of each
     state, pose = matched_event(later_states, poses)
     assert (state.seq, pose.seq) == (34, 19)
 
