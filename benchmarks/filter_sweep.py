@@ -2,8 +2,8 @@
 
 Usage: ``python benchmarks/filter_sweep.py NAME V[,V...] SEQ [SEQ ...]``
 
-NAME is a float field of ``[kalman]`` (``gyro_bias_noise``,
-``stationary_rate_noise``, ...). The default preset's registrations run once
+NAME is a float or a true/false field of ``[kalman]`` (``gyro_bias_noise``,
+``stationary_rate_noise``, ``stationary_hold_at_start``, ...). The default preset's registrations run once
 per drive; only the filter runs again for each value
 (:func:`fdrio.pipeline.offline.refuse`), so a sweep costs seconds per value.
 Printed: the KITTI drift of each value on each drive beside the gyro + radar
@@ -29,21 +29,45 @@ from fdrio.presets import DEFAULT_PRESET, apply_preset
 BASELINE = "baseline"
 
 
-def sweep(path: str, name: str, values: list[float]) -> dict[str, tuple[float, float]]:
+def setting_type(name: str) -> type:
+    """float or bool: the type of the default preset's ``kalman.<name>``
+    (SystemExit for any other setting)."""
+    value = getattr(apply_preset(FdrioConfig(), DEFAULT_PRESET).kalman, name, None)
+    if isinstance(value, (bool, float)):
+        return type(value)
+    raise SystemExit(f"kalman.{name} is not a float or true/false setting of the default preset")
+
+
+def parse_values(text: str, kind: type) -> list[float | bool]:
+    """The comma-separated values of a setting of type ``kind``."""
+    if kind is float:
+        return [float(v) for v in text.split(",")]
+    words = {"true": True, "false": False}
+    if any(v not in words for v in text.lower().split(",")):
+        raise SystemExit(f"values of a true/false setting must be true or false, got {text!r}")
+    return [words[v] for v in text.lower().split(",")]
+
+
+def label(value: float | bool) -> str:
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}"
+
+
+def sweep(path: str, name: str, values: list[float | bool]) -> dict[str, tuple[float, float]]:
     """(t %, deg/100m) of the default with ``kalman.<name>`` at each value, and of the baseline."""
+    kind = setting_type(name)
+    if any(type(value) is not kind for value in values):
+        raise SystemExit(f"kalman.{name} takes {kind.__name__} values, got {values!r}")
     reader = open_sequence(path)
     gt, step = reader.ground_truth(), default_step(reader.format_name)
     if gt is None:
         raise SystemExit(f"{path}: needs ground truth")
     config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
-    if not isinstance(getattr(config.kalman, name, None), float):
-        raise SystemExit(f"kalman.{name} is not a float setting of the default preset")
     outputs = run_offline(reader, config, progress=False).radar_outputs
     drift = {}
     for value in values:
         variant = dataclasses.replace(config, kalman=dataclasses.replace(config.kalman, **{name: value}))
         metrics = evaluate_trajectory(gt, refuse(reader, variant, outputs).trajectory(), step=step)
-        drift[f"{value:g}"] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
+        drift[label(value)] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
     metrics = evaluate_trajectory(gt, run_gyro_radar(reader).poses, step=step)
     drift[BASELINE] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
     return drift
@@ -51,11 +75,11 @@ def sweep(path: str, name: str, values: list[float]) -> dict[str, tuple[float, f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("name", help="a float field of [kalman]")
+    parser.add_argument("name", help="a float or true/false field of [kalman]")
     parser.add_argument("values", help="comma-separated values")
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args()
-    values = [float(v) for v in args.values.split(",")]
+    values = parse_values(args.values, setting_type(args.name))
     rows = {}
     for path in args.sequences:
         rows[path] = sweep(path, args.name, values)

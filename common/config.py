@@ -178,6 +178,12 @@ class KalmanConfig:
     #: stop in a turn and goes on within a second still turns, slowly, and
     #: holding its yaw rate at zero then teaches the bias that turn
     stationary_hold_after_s: float = 0.0
+    #: with ``stationary_hold_after_s``: a standstill that began with the data
+    #: (the vehicle has not moved since the recording started) counts at once.
+    #: Why: a car that has not moved yet is parked, not rolling through a turn,
+    #: and a drive that starts with a standstill shorter than the wait (1.5 s,
+    #: as in the issue's held-out drive) otherwise never learns the bias there
+    stationary_hold_at_start: bool = False
     #: with ``stationary_hold`` and ``estimate_gyro_bias``: when a held stop
     #: ends, take back what the held updates taught the bias since the end
     #: of the last pair that said "still" by ``stationary_speed`` itself (not

@@ -33,8 +33,9 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
     measures the translation; without an IMU it falls back to its own
     rotation). Filter: the gyro bias estimated on line (a 6th state), learned
     at every stop by the zero-rate update held through the stop (a stop
-    counts once it has lasted 1.5 s: rolling stops teach nothing; what its
-    last moments taught is taken back when it ends, see
+    counts once it has lasted 1.5 s: rolling stops teach nothing; a
+    standstill the data begin with counts at once, ``stationary_hold_at_start``;
+    what its last moments taught is taken back when it ends, see
     ``KalmanConfig.stationary_rollback``); the radar
     velocity fused as the mean over its pair; the rotating-frame term; the
     trapezoid rule between events; the radar noise as ``fdrio noise``
@@ -46,6 +47,7 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
         stationary_speed=0.05,
         stationary_hold=True,
         stationary_hold_after_s=1.5,
+        stationary_hold_at_start=True,
         stationary_rollback=True,
         rotating_frame=True,
         radar_mean_velocity=True,

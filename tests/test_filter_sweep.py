@@ -37,6 +37,11 @@ def test_the_default_value_reproduces_the_default_run_and_another_value_moves_it
     assert set(drift) == {f"{default:g}", f"{default * 1e4:g}", filter_sweep.BASELINE}
 
 
-def test_a_name_that_is_no_float_setting_is_refused(filter_sweep, short_drives: dict[str, Path]) -> None:
-    with pytest.raises(SystemExit, match="kalman.estimate_gyro_bias is not a float setting"):
-        filter_sweep.sweep(str(short_drives["boreas"]), "estimate_gyro_bias", [1.0])
+def test_a_name_that_is_no_float_or_true_false_setting_or_a_wrong_value_is_refused(filter_sweep, short_drives: dict[str, Path]) -> None:
+    with pytest.raises(SystemExit, match="kalman.integration is not a float or true/false setting"):
+        filter_sweep.sweep(str(short_drives["boreas"]), "integration", [1.0])
+    with pytest.raises(SystemExit, match="takes bool values"):
+        filter_sweep.sweep(str(short_drives["boreas"]), "stationary_hold_at_start", [1.0])
+    with pytest.raises(SystemExit, match="must be true or false"):
+        filter_sweep.parse_values("true,yes", bool)
+    assert filter_sweep.parse_values("false,True", bool) == [False, True]

@@ -267,6 +267,26 @@ def test_a_stop_that_lasts_learns_its_mean_gyro_from_its_start() -> None:
     assert kf.gyro_bias == pytest.approx(0.004, abs=3 * 0.002 / np.sqrt(900))
 
 
+def test_a_standstill_at_the_start_of_the_data_counts_at_once_and_from_its_first_sample() -> None:
+    """A drive that starts with a 1 s standstill, shorter than the 1.5 s gate
+    (the issue's held-out drive stood 1.5 s): parked, the car cannot be
+    rolling through a turn, so the stop counts at once and its bias is the
+    mean gyro from the first sample on; without the rule it never counts."""
+    parked = _stop(dataclasses.replace(GATED, stationary_hold_at_start=True), 1.0, true_wz=0.0)
+    assert parked.stationary
+    assert parked.gyro_bias == pytest.approx(0.004, abs=3 * 0.002 / np.sqrt(200))
+    waited = _stop(GATED, 1.0, true_wz=0.0)
+    assert not waited.stationary and abs(waited.gyro_bias) < 1e-4
+
+
+def test_once_the_vehicle_has_moved_a_stop_waits_for_the_gate_again() -> None:
+    """1 s of driving, then a 1 s crawl in a turn: not a parked start, so the
+    gate keeps the turn out of the bias with the rule on too."""
+    config = dataclasses.replace(GATED, stationary_hold_at_start=True)
+    kf = _stop(config, 2.0, true_wz=-0.003, speeds=[5.0] * 4 + [0.0] * 4)
+    assert not kf.stationary and abs(kf.gyro_bias) < 1e-4
+
+
 def test_one_noisy_radar_pair_does_not_cut_a_stop_in_two() -> None:
     speeds = [0.0] * 20
     speeds[4] = 0.07  # above stationary_speed, below twice it

@@ -171,6 +171,8 @@ class FusionFilter:
         self._moved_at = float("-inf")
         #: start of the first pair of the current run of still radar pairs (None: moving)
         self._still_since: float | None = None
+        #: the radar or the IMU has seen the vehicle move since the data began
+        self._has_moved = False
         #: (bias, its variance) at the end of the last truly still pair of the held stop
         self._bias_save: tuple[float, float] | None = None
         self._q_terms = self._process_terms()
@@ -227,6 +229,7 @@ class FusionFilter:
         if gyro_bias is not None and self._estimate_bias and np.isfinite(gyro_bias):
             self._kf.x[BIAS, 0] = float(gyro_bias)
         self._time = float(t)
+        self._has_moved = True  # a run under way: a stop now may be a rolling one
 
     def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:
         """Fuse one IMU sample (raw gyro z, accelerometer x and y, body frame);
@@ -240,10 +243,12 @@ class FusionFilter:
         predict and the update are then one compiled call
         (:mod:`fdrio.fusion.kalman_step`)."""
         dt = self._elapsed(t)
-        if self._still_since is not None and self._config.stationary_hold and self._watch.moved(wz, ax, ay):
+        watched = self._still_since is not None or self._parked()  # a parked start is watched from the first sample
+        if watched and self._config.stationary_hold and self._watch.moved(wz, ax, ay):
             self._end_hold()  # the IMU saw the start before the radar could
             self._still_since = None
             self._moved_at = float(t)
+            self._has_moved = True
         gyro = wz if self._estimate_bias else wz - self._config.gyro_bias
         if self._stationary:
             z, h, r = np.array([[gyro], [ax], [ay], [0.0]]), self._h_imu_still, self._r_imu_still
@@ -279,12 +284,14 @@ class FusionFilter:
         still = self._still_pair(speed) and t - pair_dt >= self._moved_at
         if not still:
             self._still_since = None
+            self._has_moved = True
         elif self._still_since is None:
             self._still_since = t - pair_dt
-            self._watch.reset()  # the stop's own statistics, from its start
+            if not self._parked():
+                self._watch.reset()  # the stop's own statistics, from its start (a parked start's: from the data's)
         # a stop counts once it has lasted stationary_hold_after_s (0 for the
         # old refined preset: at once); a shorter one may be a rolling stop
-        counts = still and t - self._still_since >= self._config.stationary_hold_after_s
+        counts = still and (self._parked() or t - self._still_since >= self._config.stationary_hold_after_s)
         if self._config.stationary_hold:
             if counts and not self._stationary and self._config.stationary_hold_after_s > 0:
                 self._learn_bias_from_stop()
@@ -295,6 +302,11 @@ class FusionFilter:
             self._kf.update(np.zeros((1, 1)), R=self._r_stationary, H=self._h_stationary)
             if self._config.stationary_hold and speed < self._config.stationary_speed:
                 self._save_bias()
+
+    def _parked(self) -> bool:
+        """With ``stationary_hold_at_start``: the vehicle has not moved since
+        the data began, so a standstill now is no rolling stop."""
+        return self._config.stationary_hold_at_start and not self._has_moved
 
     def _still_pair(self, speed: float) -> bool:
         """Whether a radar pair says "standing still": below ``stationary_speed``;

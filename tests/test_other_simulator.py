@@ -1,0 +1,27 @@
+"""benchmarks/other_simulator.py: its drives are another simulator configuration, recorded as such, in a layout the readers open."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+from fdrio.datasets.base import SIMULATED_MARKER
+from fdrio.datasets.registry import open_sequence
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "other_simulator.py"
+
+
+def test_the_drive_records_the_other_imu_and_route_and_opens(tmp_path: Path, monkeypatch) -> None:
+    spec = importlib.util.spec_from_file_location("other_simulator", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(sys, "argv", ["other_simulator.py", "boreas", "7", str(tmp_path), "--seconds", "2"])
+    module.main()
+    (sequence,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    record = json.loads((sequence / SIMULATED_MARKER).read_text())
+    text = json.dumps(record)
+    assert '"gyro_bias": -0.0025' in text and '"initial_rest": 1.5' in text
+    reader = open_sequence(sequence)
+    assert len(reader.scan_paths()) == 8 and reader.imu() is not None
