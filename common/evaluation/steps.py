@@ -40,8 +40,8 @@ Change = Callable[[FdrioConfig], None]
 def _first_refined(config: FdrioConfig) -> None:
     config.radar = dataclasses.replace(config.radar, gyro_prior=False)
     config.kalman = dataclasses.replace(
-        config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, stationary_rollback=False, radar_mean_velocity=False,
-        integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
+        config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, stationary_rollback=False, stationary_hold_at_start=False,
+        radar_mean_velocity=False, integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
     )
 
 
@@ -61,7 +61,8 @@ STEPS: tuple[tuple[str, Change], ...] = (
     ("+ trapezoid integration", _set("kalman", integration="trapezoid")),
     ("+ measured radar noise", _set("kalman", radar_noise=MEASURED_RADAR_NOISE)),
     ("+ a stop counts after 1.5 s", _set("kalman", stationary_hold_after_s=1.5)),
-    (f"+ the stop's end rolled back (= {DEFAULT_PRESET})", _set("kalman", stationary_rollback=True)),
+    ("+ the stop's end rolled back", _set("kalman", stationary_rollback=True)),
+    (f"+ a standstill at the start counts at once (= {DEFAULT_PRESET})", _set("kalman", stationary_hold_at_start=True)),
 )
 
 
