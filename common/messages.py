@@ -39,8 +39,8 @@ from numpy.typing import NDArray
 #: bumped whenever a field changes meaning, is added or removed
 #: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
 #: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``;
-#: version 6 the batch, :data:`BATCH_SCHEMA`)
-SCHEMA_VERSION = 6
+#: version 6 the batch, :data:`BATCH_SCHEMA`; version 7 ``State.gyro_bias_variance``)
+SCHEMA_VERSION = 7
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -242,6 +242,11 @@ class State(Message):
     imu_seq: int = field(default=-1, metadata={"since": 3})
     radar_seq: int = field(default=-1, metadata={"since": 3})
     radar_t: float = field(default=0.0, metadata={"since": 3})
+    #: the variance of ``gyro_bias`` (0: not estimated, or a message older than
+    #: version 7). Why: a fusion restarted with the initial variance read
+    #: part of every turn as bias until its next stop (the end point of a
+    #: simulated drive resumed mid-run: 4.26 m off against 2.28 uninterrupted)
+    gyro_bias_variance: float = field(default=0.0, metadata={"since": 7})
 
     def check(self) -> None:
         if self.state.shape != (5,):

@@ -19,6 +19,7 @@ import pytest
 from fdrio import messages as m
 from fdrio.bus import Bus, loopback
 from fdrio.config import FdrioConfig
+from fdrio.presets import DEFAULT_PRESET, apply_preset
 from fdrio.mcaplog import RunLogReader, RunLogWriter, unused_path
 from fdrio.pipeline import Fusion, ImuEvent
 from fdrio.pipeline.gaps import SequenceGaps
@@ -216,6 +217,31 @@ def test_resume_restores_the_published_states_and_gyro_bias() -> None:
     assert fusion.trajectory().x[-1] == 3.0
     fusion.resume(6.0, (3.0, 4.0, 0.5), np.array([1.0, 0.1, 0.2, 0.0, 0.0]), gyro_bias=0.0041)
     assert fusion.filter.gyro_bias == 0.0041  # the bias is not observable while moving: it must survive a restart
+    assert fusion.filter.gyro_bias_variance == config.kalman.gyro_bias_initial_std**2  # none published: initial
+    fusion.resume(7.0, (3.0, 4.0, 0.5), np.array([1.0, 0.1, 0.2, 0.0, 0.0]), gyro_bias=0.0041, gyro_bias_variance=4e-9)
+    assert fusion.filter.gyro_bias_variance == 4e-9  # and so must how well it is known
+
+
+def test_a_resumed_default_fusion_with_the_published_bias_variance_goes_on_as_the_one_it_replaces() -> None:
+    """The default preset (the bias estimated): a restart from the published
+    state, covariance, bias and bias variance goes on as the uninterrupted
+    filter within what the unpublished cross-covariances of the bias allow,
+    and closer than a restart that forgot the variance."""
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    events = _events(400)
+    cut = 120
+    whole = Fusion(config, 100.0, (1.0, 2.0, 0.3))
+    last = _feed(whole, events[:cut])[-1]
+    kf = whole.filter
+    published = (kf.covariance, kf.gyro_bias, kf.gyro_bias_variance)
+    after_whole = _feed(whole, events[cut:])
+    ends = {}
+    for name, variance in (("with the variance", published[2]), ("without", None)):
+        resumed = Fusion(config, 100.0, (1.0, 2.0, 0.3), history=False)
+        resumed.resume(last.t, last.pose, last.state, published[0], published[1], variance)
+        after = _feed(resumed, events[cut:])
+        ends[name] = float(np.hypot(*np.subtract(after[-1].pose[:2], after_whole[-1].pose[:2])))
+    assert ends["with the variance"] < 1e-3 and ends["with the variance"] < ends["without"]
 
 
 def _published(seqs: range) -> tuple[list[m.State], list[m.Pose]]:

@@ -211,23 +211,33 @@ class FusionFilter:
         return self._config.gyro_bias
 
     @property
+    def gyro_bias_variance(self) -> float:
+        """The variance of :attr:`gyro_bias` (0 when the bias is not estimated)."""
+        return float(self._kf.P[BIAS, BIAS]) if self._estimate_bias else 0.0
+
+    @property
     def stationary(self) -> bool:
         """Whether the zero-rate update is being held (see ``stationary_hold``)."""
         return self._stationary
 
-    def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None, gyro_bias: float | None = None) -> None:
+    def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None, gyro_bias: float | None = None,
+               gyro_bias_variance: float | None = None) -> None:
         """Continue from an estimate published earlier (a restarted fusion
         service): the five published states, and their 5x5 covariance when
-        given, at time ``t``; and the published gyro-bias estimate (its
-        variance stays the initial one: it is not published). Why the bias:
-        while the car moves the bias is not observable, so a restart that
-        forgot it would turn the rest of the drive by the whole bias until
-        the next stop."""
+        given, at time ``t``; and the published gyro-bias estimate and its
+        variance (the initial one when not given; the bias's cross-covariances
+        are not published and start at zero). Why the bias: while the car
+        moves it is not observable, so a restart that forgot it would turn the
+        rest of the drive by the whole bias until the next stop; why its
+        variance: with the initial one the filter read part of every turn as
+        bias."""
         self._kf.x[:5, 0] = np.asarray(state, dtype=np.float64)
         if covariance is not None:
             self._kf.P[:5, :5] = np.asarray(covariance, dtype=np.float64)
         if gyro_bias is not None and self._estimate_bias and np.isfinite(gyro_bias):
             self._kf.x[BIAS, 0] = float(gyro_bias)
+        if gyro_bias_variance is not None and self._estimate_bias and np.isfinite(gyro_bias_variance) and gyro_bias_variance > 0:
+            self._kf.P[BIAS, BIAS] = float(gyro_bias_variance)
         self._time = float(t)
         self._has_moved = True  # a run under way: a stop now may be a rolling one
 

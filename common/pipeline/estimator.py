@@ -65,14 +65,14 @@ class Fusion:
         self._scan_poses: list[Pose] = []
 
     def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None,
-               gyro_bias: float | None = None) -> None:
+               gyro_bias: float | None = None, gyro_bias_variance: float | None = None) -> None:
         """Go on from an estimate published earlier (a restarted fusion
         service): the pose and the five filter states at time ``t``, their
-        covariance and the gyro-bias estimate when given; whatever else the
-        filter holds starts afresh."""
+        covariance and the gyro-bias estimate and its variance when given;
+        whatever else the filter holds starts afresh."""
         self._integrator = TrajectoryIntegrator(t, pose)
         if self._filter is not None:
-            self._filter.resume(t, state, covariance, gyro_bias)
+            self._filter.resume(t, state, covariance, gyro_bias, gyro_bias_variance)
         else:
             self._velocity = np.array(state[:3], dtype=np.float64)
 
