@@ -621,11 +621,18 @@ class Bus:
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         self._declared.append(self._session.declare_subscriber(key, handler))
 
-    def inbox(self, *keys: str, bounds: Mapping[str, int] | None = None) -> Inbox:
-        """One FIFO for ``keys`` (see :class:`Inbox` for the bounds)."""
+    def inbox(self, *keys: str, bounds: Mapping[str, int] | None = None, memory: LatestValues | None = None) -> Inbox:
+        """One FIFO for ``keys`` (see :class:`Inbox` for the bounds); each
+        payload also goes to ``memory`` as it arrives (see :meth:`serve_latest`)."""
         box = Inbox(bounds)
+
+        def both(key: str, payload: bytes) -> None:
+            assert memory is not None
+            memory.push(key, payload)
+            box.push(key, payload)
+
         for key in keys:
-            self.subscribe(key, box.push)
+            self.subscribe(key, box.push if memory is None else both)
         return box
 
     # --- liveliness ----------------------------------------------------------
@@ -674,11 +681,14 @@ class Bus:
         return PeerWatch(self.alive(), services, self.stats, timeout_s)
 
     # --- memory of the bus -----------------------------------------------------
-    def serve_latest(self, key_expr: str) -> LatestValues:
+    def serve_latest(self, key_expr: str, *, subscribe: bool = True) -> LatestValues:
         """Hold the newest payload of every key under ``key_expr``, as it
-        arrives, and answer :meth:`recall` queries with it (see :class:`LatestValues`)."""
+        arrives, and answer :meth:`recall` queries with it (see :class:`LatestValues`);
+        ``subscribe=False``: the caller feeds it (:meth:`LatestValues.push`)
+        from a subscription it has anyway, so no payload is copied twice."""
         store = LatestValues()
-        self.subscribe(key_expr, store.push)
+        if subscribe:
+            self.subscribe(key_expr, store.push)
         self._declared.append(self._session.declare_queryable(key_expr, store.on_query, complete=False))
         return store
 

@@ -278,8 +278,9 @@ def run(args: argparse.Namespace) -> int:
             keys = bus.keys
             live = config.stream.mode == "live"
             bounds = {keys.scan: LIVE_SCANS_QUEUED, **dict.fromkeys((keys.imu, keys.state, keys.pose, keys.odom_radar), LIVE_MESSAGES_QUEUED)}
-            inbox = bus.inbox(keys.all, bounds=bounds if live else None)
-            bus.serve_latest(keys.all)  # what a restarted service recalls
+            # the memory (what a restarted service recalls) is fed from the inbox's subscription
+            memory = bus.serve_latest(keys.all, subscribe=False)
+            inbox = bus.inbox(keys.all, bounds=bounds if live else None, memory=memory)
             if recorder.preview_every:
                 compile_decoder()  # now, not at the first preview (about 1 s, while messages queue)
             bus.announce()
