@@ -18,7 +18,8 @@ import pytest
 
 from fdrio.config import RadarConfig
 from fdrio.datasets.base import RadarScan
-from fdrio.radar.motion import Deskewer, SweepTiming, pixel_time_offsets, se2_exp
+from fdrio.radar.motion import Deskewer, SweepTiming, pixel_time_offsets, source_maps
+from fdrio.radar.deskewed_yaw import DeskewedYaw
 from fdrio.radar.odometry import RadarFrontEnd, RadarOdometry, refined_radar_config
 
 N_AZ = 400
@@ -120,10 +121,24 @@ def test_deskewed_image_is_the_mid_sweep_snapshot():
     assert after < 0.25 * before  # 0.17 measured; without the yaw rate term 0.31
 
 
-def test_constant_velocity_pose_is_the_arc():
-    tau = np.array([-0.125, 0.05, 0.125], dtype=np.float32)
-    np.testing.assert_allclose(np.array(se2_exp(tau, VELOCITY)), np.array(pose(tau.astype(np.float64))), atol=1e-5)
-    np.testing.assert_allclose(np.array(se2_exp(tau, (3.0, -1.0, 0.0))), np.array([3.0 * tau, -1.0 * tau, 0 * tau]), atol=1e-7)
+def _maps(tau: np.ndarray, point: tuple[float, float], velocity: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    rows, cols = np.empty_like(tau), np.empty_like(tau)
+    x, y = (np.full_like(tau, v) for v in point)
+    source_maps()(tau, x, y, *velocity, 1.0, 0.0, rows, cols)
+    return -rows, -cols  # with resolution 1 and centre 0: the source point q itself
+
+
+def test_a_pixel_takes_the_point_seen_from_the_pose_on_the_arc():
+    """The source of a pixel seen at time tau is the point in the sensor frame
+    of the pose after tau on the constant-velocity arc (here the world pose
+    of the test, which starts at the origin): q = R(-yaw) (p - t)."""
+    tau = np.array([[-0.125, 0.05, 0.125]], dtype=np.float32)
+    point = (12.0, -7.0)
+    x, y, yaw = pose(tau.astype(np.float64))
+    expected_x = np.cos(yaw) * (point[0] - x) + np.sin(yaw) * (point[1] - y)
+    expected_y = -np.sin(yaw) * (point[0] - x) + np.cos(yaw) * (point[1] - y)
+    np.testing.assert_allclose(_maps(tau, point, VELOCITY), [expected_x, expected_y], atol=1e-4)
+    np.testing.assert_allclose(_maps(tau, point, (3.0, -1.0, 0.0)), [point[0] - 3.0 * tau, point[1] + 1.0 * tau], atol=1e-5)
 
 
 def test_zero_velocity_leaves_the_image_unchanged():
@@ -155,3 +170,25 @@ def test_compensation_needs_the_timing():
     bare = odometry.front_end.prepare_image(odometry.front_end.cartesian(render(2 * PERIOD)), 2 * PERIOD, 2 * PERIOD + 0.125, "bare.png")
     with pytest.raises(ValueError, match="bare.png.*sweep timing"):
         odometry.push(bare)
+
+
+def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_starts():
+    """DeskewedYaw (the radar's own turn that the default's filter fuses
+    before its first stop): on the distorted sweeps, whose plain turn is off
+    by ~0.1 degree, it recovers the true turn as well as undistorted sweeps
+    do, started from a gyro turn off by a bias of 0.004 or 0.01 rad/s times
+    the pair; and a pair's measurement carries it as ``own_wz``."""
+    front_end = RadarFrontEnd(CONFIG, RES)
+    own = DeskewedYaw(front_end)
+    earlier, later = render(0.0), render(PERIOD)
+    true_turn = YAW_RATE * PERIOD
+    snapshot = front_end.register(front_end.prepare(render(0.0, False)), front_end.prepare(render(PERIOD, False)))
+    undistorted = abs(np.degrees(snapshot.dyaw - true_turn))
+    turns = [own.turn(earlier, later, VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01)]
+    assert max(abs(np.degrees(t - true_turn)) for t in turns) < max(0.03, 2.0 * undistorted)
+    assert np.ptp(np.degrees(turns)) < 0.01
+    plain = RadarOdometry(dataclasses.replace(CONFIG, gyro_prior=True), RES)
+    measurement = plain.register(plain.front_end.prepare(earlier), plain.front_end.prepare(later), turn=true_turn)
+    assert measurement.own_wz is None and not measurement.yaw_measured
+    measured = own.measure(measurement, earlier, later, true_turn + 0.004 * PERIOD)
+    assert abs(np.degrees(measured.own_wz * PERIOD - true_turn)) < max(0.03, 2.0 * undistorted) and measured.vx == measurement.vx

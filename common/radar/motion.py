@@ -26,13 +26,17 @@ Navtech's nominal sweeps do).
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from ..datasets.base import RadarScan
+from ..compiled import compile_cached
 from .polar import pixel_coordinates
 from .translation import INTERPOLATION
 
@@ -76,17 +80,39 @@ def pixel_time_offsets(timing: SweepTiming, angles: NDArray[np.float64]) -> NDAr
     return np.interp(rel, az, timing.offsets).astype(np.float32)
 
 
-def se2_exp(tau: NDArray[np.float32], velocity: Velocity) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
-    """Pose (x, y, yaw) after ``tau`` seconds at a constant body velocity,
-    element-wise (the arc, not the chord: exact for constant velocity)."""
-    vx, vy, wz = velocity
-    theta = tau * np.float32(wz)
-    if abs(wz) < 1e-9:
-        return tau * np.float32(vx), tau * np.float32(vy), theta
-    s, c = np.sin(theta), np.cos(theta)
-    a = s / np.float32(wz)  # sin(theta) / wz
-    b = (1.0 - c) / np.float32(wz)  # (1 - cos(theta)) / wz
-    return a * np.float32(vx) - b * np.float32(vy), b * np.float32(vx) + a * np.float32(vy), theta
+def _source_maps(
+    tau: NDArray[np.float32], x: NDArray[np.float32], y: NDArray[np.float32], vx: float, vy: float, wz: float,
+    resolution: float, centre: float, rows: NDArray[np.float32], cols: NDArray[np.float32],
+) -> None:
+    """For every pixel ``p = (x, y)`` (FLU metres, seen at time ``tau``), the
+    raw image's (row, column) it takes: ``q = R(-theta) (p - t)`` with
+    ``(t, theta)`` the sensor pose after ``tau`` seconds at the constant body
+    velocity ``(vx, vy, wz)``, the arc, not the chord (exact for a constant
+    velocity). One compiled pass over the image: numpy's array expressions
+    cost 6.5 ms an image, this 3.7 (both on the 2-core EPYC)."""
+    inverse_resolution = 1.0 / resolution
+    inverse_rate = 1.0 / wz if abs(wz) >= 1e-9 else 0.0
+    for i in range(tau.shape[0]):
+        for j in range(tau.shape[1]):
+            t = tau[i, j]
+            theta = t * wz
+            c, s = math.cos(theta), math.sin(theta)
+            if inverse_rate == 0.0:
+                tx, ty = t * vx, t * vy
+            else:
+                a, b = s * inverse_rate, (1.0 - c) * inverse_rate  # sin(theta) / wz, (1 - cos(theta)) / wz
+                tx, ty = a * vx - b * vy, b * vx + a * vy
+            px, py = x[i, j] - tx, y[i, j] - ty
+            rows[i, j] = centre - (c * px + s * py) * inverse_resolution
+            cols[i, j] = centre - (-s * px + c * py) * inverse_resolution
+
+
+@functools.cache
+def source_maps() -> Callable[..., None]:
+    """:func:`_source_maps` compiled (:func:`fdrio.compiled.compile_cached`),
+    at the first de-skew: a process that never de-skews does not pay numba's import."""
+    one = np.zeros((1, 1), np.float32)
+    return compile_cached(_source_maps, "de-skew maps", one, one, one, 1.0, 0.0, 0.1, 0.1, 0.5, one.copy(), one.copy())
 
 
 class Deskewer:
@@ -117,12 +143,8 @@ class Deskewer:
         """``image`` de-skewed to the mid-sweep pose for a constant ``velocity``."""
         if image.shape != (self.size, self.size):
             raise ValueError(f"image of shape {image.shape}, expected {self.size} square")
-        tau = self._pixel_times(timing)
-        tx, ty, theta = se2_exp(tau, velocity)
-        c, s = np.cos(theta), np.sin(theta)
-        px, py = self._x - tx, self._y - ty
-        qx, qy = c * px + s * py, -s * px + c * py  # R(-theta) (p - t)
-        centre = np.float32((self.size - 1) / 2.0)
-        rows = centre - qx / np.float32(self.resolution)
-        cols = centre - qy / np.float32(self.resolution)
+        rows = np.empty((self.size, self.size), np.float32)
+        cols = np.empty((self.size, self.size), np.float32)
+        vx, vy, wz = (float(v) for v in velocity)
+        source_maps()(self._pixel_times(timing), self._x, self._y, vx, vy, wz, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
         return cv2.remap(image, cols, rows, self._flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)

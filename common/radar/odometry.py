@@ -91,6 +91,10 @@ class RadarMeasurement:
     quality: float
     registration: Registration
     accepted: bool  # False when min_quality rejects it: the filter skips it
+    #: the radar's own yaw rate (rad/s), de-skewed, measured beside a
+    #: gyro-turned pair where the filter wants it (:mod:`fdrio.radar.deskewed_yaw`);
+    #: None where it was not measured
+    own_wz: float | None = None
 
     @property
     def yaw_measured(self) -> bool:
@@ -219,11 +223,17 @@ class RadarFrontEnd:
         images (when configured) that the radar's rotation step needs."""
         if prepared.signature is not None:
             return prepared
-        signature = self._rotation.signature(prepared.spectrum)
-        if self._search is None:
-            return dataclasses.replace(prepared, signature=signature)
+        return dataclasses.replace(self.with_search_images(prepared), signature=self._rotation.signature(prepared.spectrum))
+
+    def with_search_images(self, prepared: PreparedScan) -> PreparedScan:
+        """``prepared`` with the downsampled image and spectrum of the angle
+        search (:meth:`refine_angle`), when one is configured; the
+        Fourier-Mellin signature is not made (a search centred on a known
+        turn does not need it)."""
+        if self._search is None or prepared.search_image is not None:
+            return prepared
         small = cv2.resize(prepared.image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
-        return dataclasses.replace(prepared, signature=signature, search_image=small, search_spectrum=self._search.spectrum(small))
+        return dataclasses.replace(prepared, search_image=small, search_spectrum=self._search.spectrum(small))
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
         if abs(angle) < TURN_TOLERANCE:  # rendered at the headings the pair needs: its spectrum is ready
@@ -239,7 +249,7 @@ class RadarFrontEnd:
         turned = turn_image(later.search_image, angle, self.config.turn_interpolation)
         return self._search.correlate(earlier.search_spectrum, turned, refinement="none").height
 
-    def _refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> tuple[float, Peak]:
+    def refine_angle(self, earlier: PreparedScan, later: PreparedScan, coarse: float) -> tuple[float, Peak]:
         """The angle near ``coarse`` whose turned-back later image correlates
         best with the earlier one, and the translation peak at that angle.
 
@@ -264,21 +274,30 @@ class RadarFrontEnd:
         heights = [self._search_height(earlier, later, a) for a in angles]
         j = int(np.clip(np.argmax(heights), 1, 2 * k - 1))
         centre = float(angles[j] + step * parabola_vertex(*heights[j - 1 : j + 2]))
-        fine = step / 4.0
+        angle, peak, _ = self.fine_angle(earlier, later, centre, step / 4.0)
+        return angle, peak
+
+    def fine_angle(self, earlier: PreparedScan, later: PreparedScan, centre: float, fine: float) -> tuple[float, Peak, bool]:
+        """Three full-size trials at ``centre`` and ``fine`` (rad) either side,
+        and their parabola's vertex: (angle, translation peak there, whether
+        the vertex lies inside the trials; False: the best of the three, the
+        top is farther out). See :meth:`refine_angle` for the peak."""
         refinement = self.config.peak_refinement
         trials = [self._full_trial(earlier, later, centre + o, refinement) for o in (-fine, 0.0, fine)]
         left, middle, right = (t.height for t in trials)
-        if left - 2.0 * middle + right < 0.0:
+        inside = left - 2.0 * middle + right < 0.0
+        if inside:
             offset = parabola_vertex(left, middle, right, limit=1.0)
+            inside = abs(offset) < 1.0
         else:
             offset = float(np.argmax([left, middle, right]) - 1)  # no peak inside: the best trial
         angle = centre + fine * offset
         shifts = np.array([t.shift for t in trials])
         if np.ptp(shifts, axis=0).max() > 1.0:
-            return angle, self._full_trial(earlier, later, angle, refinement)
+            return angle, self._full_trial(earlier, later, angle, refinement), inside
         weights = np.array([offset * (offset - 1.0) / 2.0, 1.0 - offset * offset, offset * (offset + 1.0) / 2.0])
         height = float(weights @ [left, middle, right])
-        return angle, Peak(tuple(float(v) for v in weights @ shifts), height)
+        return angle, Peak(tuple(float(v) for v in weights @ shifts), height), inside
 
     def _rotation_and_peak(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float, Peak | None]:
         """(angle, Fourier-Mellin peak height, the translation peak at the angle
@@ -287,7 +306,7 @@ class RadarFrontEnd:
         angle, quality = self._rotation.estimate(earlier.signature, later.signature)
         if self.config.rotation_refinement != "translation_peak":
             return angle, quality, None
-        angle, peak = self._refine_angle(earlier, later, angle)
+        angle, peak = self.refine_angle(earlier, later, angle)
         return angle, quality, peak
 
     def rotation(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float]:

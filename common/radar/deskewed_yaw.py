@@ -1,0 +1,83 @@
+"""The radar's own turn over a pair, de-skewed and searched around the gyro's: a yaw the gyro bias does not touch.
+
+Why: the default takes each pair's turn from the gyro and learns the gyro's
+bias where the vehicle stands still. A drive that starts moving has no stop
+to learn from, and until its first one every turn carries the whole unknown
+bias (0.004 rad/s on the simulated gyro: 0.23 degrees a minute). The radar's
+own rotation is free of that bias, but as scanned it carries another: the
+sweep takes a quarter second, and objects seen early and late in it are
+displaced in opposite senses along the direction of travel, which reads as
+a turn of +0.03 to +0.05 degrees a pair on straight road (README, "Presets
+and configuration"). Both scans de-skewed at the pair's velocity first, the
+mean error falls to about 0.01 degrees a pair: a few 1e-4 rad/s, ten times
+below the bias it must teach.
+
+How: both scans are rendered unturned straight from their sweeps,
+de-skewed at one velocity (the gyro-turned registration's translation and
+the gyro's turn over the pair: see :class:`~fdrio.radar.odometry.RadarOdometry`
+for why both at the same one), and the angle whose turned-back later image
+correlates best is found around the gyro's turn: three full-size trials
+:data:`TRIAL_SPACING_DEG` apart and their parabola
+(:meth:`~fdrio.radar.odometry.RadarFrontEnd.fine_angle`). The gyro's turn is
+off by its bias times a quarter second (0.06 degrees for 0.004 rad/s), inside
+the trials, so neither the Fourier-Mellin step nor the coarse grid is needed;
+where the top lies outside them, the whole angle search runs around the
+gyro's turn (:meth:`~fdrio.radar.odometry.RadarFrontEnd.refine_angle`).
+
+It costs several times a gyro-turned pair, so the pipeline asks for it only
+where the filter can use it: before the first stop has taught the bias
+(``KalmanConfig.radar_yaw_until_stop``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..datasets.base import RadarScan
+from .motion import Deskewer, SweepTiming, Velocity
+from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement
+
+
+#: spacing of the three trials around the gyro's turn, degrees: the
+#: correlation's top is about a degree wide, so a parabola through points a
+#: quarter degree apart places it, and a gyro bias up to 0.017 rad/s (a
+#: quarter degree in a 4 Hz pair) still falls between the outer two
+TRIAL_SPACING_DEG = 0.25
+
+
+class DeskewedYaw:
+    """Measures a pair's turn on de-skewed images, around a given turn."""
+
+    def __init__(self, front_end: RadarFrontEnd) -> None:
+        self.front_end = front_end
+        config = front_end.config
+        self._deskewer = Deskewer(config.image_size, front_end.resolution, config.turn_interpolation)
+
+    def _prepared(self, scan: RadarScan, velocity: Velocity) -> PreparedScan:
+        image = self._deskewer(self.front_end.cartesian(scan), SweepTiming.of_scan(scan), velocity)
+        return self.front_end.prepare_image(image, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, rotation=False)
+
+    def turn(self, earlier: RadarScan, later: RadarScan, velocity: Velocity, around: float) -> float:
+        """The turn (rad, counter-clockwise) from ``earlier`` to ``later``,
+        both de-skewed at the body ``velocity`` (vx, vy m/s, wz rad/s),
+        searched around ``around`` (rad). Raises ValueError for a sweep
+        without usable timing (the error names the scan)."""
+        first, second = self._prepared(earlier, velocity), self._prepared(later, velocity)
+        angle, _, inside = self.front_end.fine_angle(first, second, around, np.radians(TRIAL_SPACING_DEG))
+        if not inside:
+            search = self.front_end.with_search_images
+            angle, _ = self.front_end.refine_angle(search(first), search(second), around)
+        return float(angle)
+
+    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, turn: float) -> RadarMeasurement:
+        """``measurement``, a gyro-turned pair from ``earlier`` to ``later``
+        whose gyro turn is ``turn``, with the radar's own yaw rate beside it
+        (``own_wz``); a rejected pair, or one the radar rotated itself, is
+        returned as it is."""
+        if not measurement.accepted or measurement.yaw_measured:
+            return measurement
+        dt = measurement.t - measurement.t_prev
+        angle = self.turn(earlier, later, (measurement.vx, measurement.vy, turn / dt), turn)
+        return dataclasses.replace(measurement, own_wz=angle / dt)
