@@ -191,6 +191,23 @@ class KalmanConfig:
     #: slowly before the radar or the IMU can tell it moves, and the held zero
     #: rate reads that turn as bias (3e-4 rad/s in one 0.5 s pull-away)
     stationary_rollback: bool = False
+    #: with ``estimate_gyro_bias``: until a stop has taught the bias, fuse the
+    #: radar's own de-skewed yaw (``RadarMeasurement.own_wz``, which the
+    #: pipeline then measures beside each gyro-turned pair:
+    #: :mod:`fdrio.radar.deskewed_yaw`) on every moving pair; after it, never.
+    #: Why: a drive that starts moving has no stop to learn the bias from, and
+    #: every turn carries the whole unknown bias until its first one; the
+    #: de-skewed radar yaw is good to a few 1e-4 rad/s on the mean, far better
+    #: than that and worse than what a stop teaches (README, "Presets")
+    radar_yaw_until_stop: bool = False
+    #: with ``estimate_gyro_bias``: fuse the radar's own yaw (pairs the radar
+    #: rotated itself, ``yaw_measured``) only until a stop has taught the
+    #: bias, and ignore it afterwards. Why: before the first stop the bias is
+    #: unknown (an error of the whole bias, 0.004 rad/s on the simulated
+    #: gyro), and the de-skewed radar yaw is good to a few 1e-4 rad/s on the
+    #: mean; after it, the stops' bias is better than that and the radar's
+    #: yaw would only add its own error (README, "Presets and configuration")
+    radar_yaw_until_stop: bool = False
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
     #: "trapezoid" (the mean of the velocities after both events: exact for a

@@ -39,8 +39,9 @@ from numpy.typing import NDArray
 #: bumped whenever a field changes meaning, is added or removed
 #: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
 #: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``;
-#: version 6 the batch, :data:`BATCH_SCHEMA`; version 7 ``State.gyro_bias_variance``)
-SCHEMA_VERSION = 7
+#: version 6 the batch, :data:`BATCH_SCHEMA`; version 7 ``State.gyro_bias_variance``;
+#: version 8 ``OdomRadar.own_yaw``, ``OdomRadar.own_wz``, ``State.bias_learned``)
+SCHEMA_VERSION = 8
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -215,6 +216,11 @@ class OdomRadar(Message):
     #: "radar" (the radar measured the rotation) or "gyro" (the pair was
     #: turned by the gyro's turn: ``wz`` is not a radar measurement)
     rotation_source: str = field(default="radar", metadata={"since": 4})
+    #: a gyro-turned pair that also measured the radar's own de-skewed yaw
+    #: rate, ``own_wz`` rad/s (``RadarMeasurement.own_wz``; the fusion wants it
+    #: until a stop has taught the gyro bias)
+    own_yaw: bool = field(default=False, metadata={"since": 8})
+    own_wz: float = field(default=0.0, metadata={"since": 8})
 
     def check(self) -> None:
         if self.kind not in ("measurement", "none"):
@@ -247,6 +253,10 @@ class State(Message):
     #: part of every turn as bias until its next stop (the end point of a
     #: simulated drive resumed mid-run: 4.26 m off against 2.28 uninterrupted)
     gyro_bias_variance: float = field(default=0.0, metadata={"since": 7})
+    #: a stop has taught the gyro bias (``FusionFilter.bias_learned``): the
+    #: radar odometry stops measuring the radar's own yaw on it, and a
+    #: restarted fusion goes on without wanting it
+    bias_learned: bool = field(default=False, metadata={"since": 8})
 
     def check(self) -> None:
         if self.state.shape != (5,):

@@ -49,6 +49,7 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
         stationary_hold_after_s=1.5,
         stationary_hold_at_start=True,
         stationary_rollback=True,
+        radar_yaw_until_stop=True,
         rotating_frame=True,
         radar_mean_velocity=True,
         integration="trapezoid",

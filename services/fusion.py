@@ -57,7 +57,7 @@ class _Publisher:
         covariance, bias, variance = (kf.covariance, kf.gyro_bias, kf.gyro_bias_variance) if kf is not None else (np.zeros((0, 0)), 0.0, 0.0)
         self._states.add(State(
             self._states.next_seq, fused.t, fused.state, fused.source, covariance, bias,
-            imu.last_seq, radar.last_seq, radar.last_t or 0.0, variance,
+            imu.last_seq, radar.last_seq, radar.last_t or 0.0, variance, kf is not None and kf.bias_learned,
         ))
         self._poses.add(Pose(self._poses.next_seq, fused.t, *fused.pose, fused.source))
 
@@ -120,7 +120,8 @@ class _Fuser:
             self.stats.set(name, value)
         self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
         covariance = state.covariance if state.covariance.shape == (5, 5) else None
-        self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance, state.gyro_bias, state.gyro_bias_variance)
+        self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance, state.gyro_bias, state.gyro_bias_variance,
+                           state.bias_learned)
         self.last_t = pose.t
         self.imu = SequenceGaps("imu", state.imu_seq, pose.t)
         self.radar = SequenceGaps("radar", state.radar_seq, state.radar_t)

@@ -8,7 +8,11 @@ turned by the gyro's turn between its scans, integrated from the samples
 around it: a scan waits for the first IMU sample after it (in lossless mode
 the one numbered ``imu_before``; in live mode at most ``GYRO_WAIT_S``), then
 goes out with the samples its pair needs; without them the radar measures
-the rotation itself. Every scan gets an ``odom/radar`` message: a measurement,
+the rotation itself. Until the fusion says a stop has taught it the gyro bias
+(``State.bias_learned``, with ``kalman.radar_yaw_until_stop``), each
+gyro-turned pair also measures the radar's own de-skewed yaw, which the
+fusion wants meanwhile (:mod:`fdrio.radar.deskewed_yaw`); the fusion says so
+only after fusing every pair before, so none it wants goes without. Every scan gets an ``odom/radar`` message: a measurement,
 or an explicit "none" (first scan, unreadable scan), so the fusion service
 and the replay's credit window account for every sequence number.
 
@@ -28,7 +32,7 @@ from dataclasses import dataclass
 from fdrio.bus import Bus, BusSettings, Inbox, Latest, PeerWatch, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.fusion.gyro import GyroIntegral
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, decode_all
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, State, decode_all
 from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 
 #: live mode: longest wait (s) of a scan for the IMU sample after it
@@ -64,7 +68,36 @@ def _output(result: StreamResult, latency: float) -> OdomRadar:
         seq, measurement.t, "measurement", imu_before, measurement.t_prev,
         measurement.vx, measurement.vy, measurement.wz, measurement.quality, measurement.accepted,
         r.dx, r.dy, r.dyaw, r.quality, latency, rotation_source=r.rotation_source,
+        own_yaw=measurement.own_wz is not None, own_wz=measurement.own_wz or 0.0,
     )
+
+
+class BiasWatch:
+    """Whether the fusion has said that a stop taught it the gyro bias
+    (``State.bias_learned``); while it has not, pairs measure the radar's own yaw."""
+
+    def __init__(self, config: FdrioConfig) -> None:
+        k = config.kalman
+        #: the configuration wants the radar's own yaw before the first stop at all
+        self.wanted = k.enabled and k.estimate_gyro_bias and k.radar_yaw_until_stop and config.radar.gyro_prior
+        self._learned = threading.Event()
+
+    @property
+    def own_yaw(self) -> bool:
+        """Whether the next pair should measure the radar's own yaw."""
+        return self.wanted and not self._learned.is_set()
+
+    def on_state(self, key: str, payload: bytes) -> None:
+        """A ``state`` payload (zenoh's thread); a malformed one is ignored:
+        the pairs then go on measuring, which costs time, not accuracy."""
+        if self._learned.is_set():
+            return
+        try:
+            message = decode_all(payload, key)[-1]
+        except MessageError:
+            return
+        if isinstance(message, State) and message.bias_learned:
+            self._learned.set()
 
 
 def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | None = None) -> int:
@@ -81,13 +114,16 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
             # in order; live: only the newest scan waits
             scans: Inbox | Latest = control if stream.mode == "lossless" else Latest()
             bus.subscribe(bus.keys.scan, scans.push)
+            bias = BiasWatch(config)
+            if bias.wanted:
+                bus.subscribe(bus.keys.state, bias.on_state)
             out = bus.publisher(bus.keys.odom_radar)
             eos_pub = bus.publisher(bus.keys.eos, control=True)
             if not registrar.wait_ready():
                 print("radar_odometry: the registration workers did not start in time; going on without waiting", file=sys.stderr)
             bus.announce()  # only now: the replay waits for this token, so no scan waits for a worker to start
             bus.start_status()
-            loop = _Loop(config, bus, registrar, out)
+            loop = _Loop(config, bus, registrar, out, bias)
             bus.wait_for_memory()
             loop.resume()
             loop.serve(control, scans, stop, bus.watch(["replay"], peer_limit(stream)))
@@ -105,8 +141,8 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
 class _Loop:
     """The service loop's state: the init, the gyro, the held scans, the counters."""
 
-    def __init__(self, config: FdrioConfig, bus: Bus, registrar: StreamRegistrar, out) -> None:
-        self.config, self.bus, self.registrar, self.out = config, bus, registrar, out
+    def __init__(self, config: FdrioConfig, bus: Bus, registrar: StreamRegistrar, out, bias: BiasWatch) -> None:
+        self.config, self.bus, self.registrar, self.out, self.bias = config, bus, registrar, out, bias
         self.live = config.stream.mode == "live"
         self.init: Init | None = None
         self.gyro = GyroIntegral() if config.radar.gyro_prior else None
@@ -222,7 +258,7 @@ class _Loop:
         while self.waiting and self.init is not None and self._covered(self.waiting[0]):
             scan = self.waiting.popleft()
             span = (self.partner_t if self.partner_t is not None else scan.t, scan.t)
-            self.registrar.dispatch(scan.seq, scan.payload, self.init.resolution, self.gyro, span, scan.usable)
+            self.registrar.dispatch(scan.seq, scan.payload, self.init.resolution, self.gyro, span, scan.usable, self.bias.own_yaw)
             self.arrivals[scan.seq] = scan.arrived
             if scan.usable:
                 self.partner_t = scan.t

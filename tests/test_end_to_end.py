@@ -127,3 +127,32 @@ def test_static_gyro_bias_needs_a_standstill() -> None:
         static_gyro_bias(imu, moving)
     still = PoseSeries(t, 0.0 * t, 0.0 * t, 0.0 * t)
     assert static_gyro_bias(imu, still) == pytest.approx(0.01)
+
+
+def test_a_drive_that_starts_moving_is_steered_by_the_radars_own_yaw_until_its_first_stop(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """With no standstill at the start, the default fuses the radar's own
+    de-skewed yaw until a stop teaches it the gyro bias (a second pass over
+    those pairs, ``KalmanConfig.radar_yaw_until_stop``): both drifts below the
+    same default without it, and the serial and the parallel runs agree."""
+    import dataclasses
+
+    from fdrio.evaluation.kitti import evaluate_trajectory
+    from fdrio.pipeline import run_offline
+    from fdrio.presets import DEFAULT_PRESET
+    from fdrio.sim.config import RouteConfig
+
+    config = SimConfig(seed=16, seconds=60.0, route_config=RouteConfig(initial_rest=0.0))
+    reader = open_sequence(simulate_sequence(config, tmp_path_factory.mktemp("moving"), "boreas", progress=False))
+    default = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    without = dataclasses.replace(default, kalman=dataclasses.replace(default.kalman, radar_yaw_until_stop=False))
+    serial = run_offline(reader, default, workers=1, progress=False)
+    parallel = run_offline(reader, default, workers=2, progress=False)
+    np.testing.assert_allclose(np.c_[parallel.trajectory.x, parallel.trajectory.y, parallel.trajectory.yaw],
+                               np.c_[serial.trajectory.x, serial.trajectory.y, serial.trajectory.yaw], rtol=0, atol=1e-9)
+    own = [m.own_wz is not None for m in serial.measurements]
+    assert own[0] and sum(own) > len(own) / 4
+    gt = reader.ground_truth()
+    fused = evaluate_trajectory(gt, serial.trajectory, step=4)
+    alone = evaluate_trajectory(gt, run_offline(reader, without, progress=False).trajectory, step=4)
+    assert fused.translation_error_percent < alone.translation_error_percent
+    assert fused.rotation_error_deg_per_100m < alone.rotation_error_deg_per_100m

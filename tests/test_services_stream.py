@@ -154,6 +154,14 @@ def test_streamed_run_equals_the_offline_run(
     # pair too (the IMU is clipped to the radar span: the rate is held there)
     expected = "gyro" if config.radar.gyro_prior else "radar"
     assert [o.rotation_source for o in odom if o.kind == "measurement"] == [expected] * (n_scans - 1)
+    # until a stop teaches the fusion the gyro bias, the default's pairs also
+    # measure the radar's own yaw: the stream on every pair the offline run
+    # does (and a few more: it stops when the fusion says so)
+    offline_own = [m.own_wz is not None for m in offline.measurements]
+    streamed_own = [o.own_yaw for o in odom if o.kind == "measurement"]
+    assert all(s or not o for s, o in zip(streamed_own, offline_own))
+    if which == "sequence":  # moving from its first scan, with no stop: every pair
+        assert all(offline_own) == config.kalman.radar_yaw_until_stop
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses

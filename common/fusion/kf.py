@@ -175,6 +175,10 @@ class FusionFilter:
         self._has_moved = False
         #: (bias, its variance) at the end of the last truly still pair of the held stop
         self._bias_save: tuple[float, float] | None = None
+        #: a stop has taught the bias (its first such stop's time, None: not yet)
+        self._learned_at: float | None = None
+        #: the vehicle moved before any stop taught the bias (``radar_yaw_until_stop``)
+        self._moved_unlearned = False
         self._q_terms = self._process_terms()
         self._h_imu_still = np.vstack((self._h_imu, self._h_stationary))
         self._r_imu_still = np.diag(np.square((*config.imu_noise, config.stationary_rate_noise)))
@@ -211,6 +215,29 @@ class FusionFilter:
         return self._config.gyro_bias
 
     @property
+    def wants_radar_yaw(self) -> bool:
+        """Whether a moving pair's de-skewed radar yaw would be fused now
+        (``radar_yaw_until_stop``, and no stop has taught the bias yet): the
+        odometry measures it only while this holds."""
+        return self._config.radar_yaw_until_stop and self._estimate_bias and self._learned_at is None
+
+    @property
+    def bias_learned(self) -> bool:
+        """Whether a stop has taught the bias (published in the state: a
+        restarted fusion and the odometry go on from it)."""
+        return self._learned_at is not None
+
+    @property
+    def radar_yaw_until(self) -> float | None:
+        """With ``radar_yaw_until_stop``: the radar's own yaw was wanted from
+        the data's start until this time, when the first stop taught the bias
+        (``inf``: none did), and a moving pair came before it; None when it was
+        never wanted (a drive that starts parked learns its bias first)."""
+        if not (self._config.radar_yaw_until_stop and self._moved_unlearned):
+            return None
+        return self._learned_at if self._learned_at is not None else float("inf")
+
+    @property
     def gyro_bias_variance(self) -> float:
         """The variance of :attr:`gyro_bias` (0 when the bias is not estimated)."""
         return float(self._kf.P[BIAS, BIAS]) if self._estimate_bias else 0.0
@@ -221,7 +248,7 @@ class FusionFilter:
         return self._stationary
 
     def resume(self, t: float, state: FloatArray, covariance: FloatArray | None = None, gyro_bias: float | None = None,
-               gyro_bias_variance: float | None = None) -> None:
+               gyro_bias_variance: float | None = None, bias_learned: bool = False) -> None:
         """Continue from an estimate published earlier (a restarted fusion
         service): the five published states, and their 5x5 covariance when
         given, at time ``t``; and the published gyro-bias estimate and its
@@ -230,7 +257,8 @@ class FusionFilter:
         moves it is not observable, so a restart that forgot it would turn the
         rest of the drive by the whole bias until the next stop; why its
         variance: with the initial one the filter read part of every turn as
-        bias."""
+        bias; ``bias_learned``: a stop had taught it (the radar's own yaw is
+        then no longer wanted, ``radar_yaw_until_stop``)."""
         self._kf.x[:5, 0] = np.asarray(state, dtype=np.float64)
         if covariance is not None:
             self._kf.P[:5, :5] = np.asarray(covariance, dtype=np.float64)
@@ -239,6 +267,8 @@ class FusionFilter:
         if gyro_bias_variance is not None and self._estimate_bias and np.isfinite(gyro_bias_variance) and gyro_bias_variance > 0:
             self._kf.P[BIAS, BIAS] = float(gyro_bias_variance)
         self._time = float(t)
+        if bias_learned and self._learned_at is None:
+            self._learned_at = float(t)
         self._has_moved = True  # a run under way: a stop now may be a rolling one
 
     def process_imu(self, t: float, wz: float, ax: float, ay: float) -> None:
@@ -270,19 +300,29 @@ class FusionFilter:
         self._kf.x, self._kf.P = self._imu_step(self._kf.x, self._kf.P, dt, self._config.rotating_frame, q1, q2, q3, z, h, r)
 
     def process_radar(
-        self, t: float, vx: float, vy: float, wz: float, quality: float, *, yaw_measured: bool = True, pair_dt: float = 0.0
+        self, t: float, vx: float, vy: float, wz: float, quality: float, *, yaw_measured: bool = True, pair_dt: float = 0.0,
+        own_wz: float | None = None,
     ) -> None:
         """Fuse one radar odometry velocity; ``quality`` is the correlation
         peak figure, used only with ``adaptive_radar_noise``.
 
         ``yaw_measured`` False: ``wz`` is the gyro's turn (the registration's
-        rotation prior), not a radar measurement, so only (vx, vy) are fused.
+        rotation prior), not a radar measurement, so only (vx, vy) are fused;
+        with ``radar_yaw_until_stop``, ``own_wz`` (the radar's own de-skewed
+        yaw rate of that pair, when measured) is fused in its place on a
+        moving pair until a stop has taught the bias.
         ``pair_dt``: the time between the pair's scans, for
         ``radar_mean_velocity`` (the velocity is the mean over that interval).
         """
         self._predict_to(t)
+        speed = float(np.hypot(vx, vy))
+        yaw = wz
+        if not yaw_measured and self.wants_radar_yaw and speed >= self._config.stationary_speed:
+            self._moved_unlearned = True
+            if own_wz is not None:
+                yaw, yaw_measured = own_wz, True
         rows = [VX, VY, WZ] if yaw_measured else [VX, VY]
-        z = np.array([[vx], [vy], [wz]])[: len(rows)]
+        z = np.array([[vx], [vy], [yaw]])[: len(rows)]
         h = self._h_radar[: len(rows)].copy()
         if self._config.radar_mean_velocity and pair_dt > 0.0:
             z[:2] = _turned(z[:2], -0.5 * wz * pair_dt)
@@ -290,7 +330,6 @@ class FusionFilter:
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
         # a pair that began before the IMU saw the vehicle start is not a stop
-        speed = float(np.hypot(vx, vy))
         still = self._still_pair(speed) and t - pair_dt >= self._moved_at
         if not still:
             self._still_since = None
@@ -354,6 +393,8 @@ class FusionFilter:
         zero-rate update then goes on from here."""
         if not self._estimate_bias or self._watch.count == 0:
             return
+        if self._learned_at is None:
+            self._learned_at = self._time
         variance = self._config.imu_noise[0] ** 2 / self._watch.count + self._config.stationary_rate_noise**2
         self._kf.update(np.array([[self._watch.mean_rate]]), R=np.array([[variance]]), H=self._h_bias)
 

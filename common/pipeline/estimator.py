@@ -65,14 +65,15 @@ class Fusion:
         self._scan_poses: list[Pose] = []
 
     def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None,
-               gyro_bias: float | None = None, gyro_bias_variance: float | None = None) -> None:
+               gyro_bias: float | None = None, gyro_bias_variance: float | None = None, bias_learned: bool = False) -> None:
         """Go on from an estimate published earlier (a restarted fusion
         service): the pose and the five filter states at time ``t``, their
-        covariance and the gyro-bias estimate and its variance when given;
-        whatever else the filter holds starts afresh."""
+        covariance, the gyro-bias estimate and its variance when given, and
+        whether a stop had taught the bias; whatever else the filter holds
+        starts afresh."""
         self._integrator = TrajectoryIntegrator(t, pose)
         if self._filter is not None:
-            self._filter.resume(t, state, covariance, gyro_bias, gyro_bias_variance)
+            self._filter.resume(t, state, covariance, gyro_bias, gyro_bias_variance, bias_learned)
         else:
             self._velocity = np.array(state[:3], dtype=np.float64)
 
@@ -124,7 +125,7 @@ class Fusion:
             if usable and self._config.use_radar:
                 self._filter.process_radar(
                     t, measurement.vx, measurement.vy, measurement.wz, measurement.quality,
-                    yaw_measured=measurement.yaw_measured, pair_dt=measurement.t - measurement.t_prev,
+                    yaw_measured=measurement.yaw_measured, pair_dt=measurement.t - measurement.t_prev, own_wz=measurement.own_wz,
                 )
             after = self._filter.velocity
             # no IMU sample since the last scan: the interval is the one the

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -119,12 +120,11 @@ def run_offline(
     gt = reader.ground_truth()
     t0 = scan_events[0].time
     times = StageTimes()
-    measurements: list[RadarMeasurement] = []
     radar_outputs: list[tuple[float, RadarMeasurement | None]] = []
-    outcomes = register_sequence(
-        reader, config, resolution, [e.path for e in scan_events], gyro_integral(reader, config, scan_events),
-        workers=workers or os.cpu_count() or 1, keep=keep_pair,
-    )
+    paths = [e.path for e in scan_events]
+    gyro = gyro_integral(reader, config, scan_events)
+    workers = workers or os.cpu_count() or 1
+    outcomes = register_sequence(reader, config, resolution, paths, gyro, workers=workers, keep=keep_pair)
     pair = None
     n_imu = 0
     bar = tqdm(total=len(scan_events), unit="scan", desc=reader.name, disable=not progress, leave=False)
@@ -143,8 +143,6 @@ def run_offline(
             times.register += outcome.register_seconds
             if outcome.error:
                 reader.report.problem(outcome.error)
-            if outcome.measurement is not None:
-                measurements.append(outcome.measurement)
             pair = outcome.kept_pair or pair
             radar_outputs.append((outcome.timestamp if outcome.timestamp is not None else event.time, outcome.measurement))
             tick = time.perf_counter()
@@ -154,6 +152,9 @@ def run_offline(
     finally:
         bar.close()
         outcomes.close()
+    until = fusion.filter.radar_yaw_until if fusion.filter is not None and gyro is not None else None
+    if until is not None:
+        fusion = _with_own_yaw(reader, config, resolution, paths, gyro, workers, until, events, radar_outputs, times, t0, gt)
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,
@@ -161,7 +162,7 @@ def run_offline(
         trajectory=fusion.trajectory(),
         scan_poses=fusion.scan_poses(),
         ground_truth=gt,
-        measurements=measurements,
+        measurements=[m for _, m in radar_outputs if m is not None],
         radar_outputs=radar_outputs,
         n_scans=len(scan_events),
         n_imu=n_imu,
@@ -169,6 +170,55 @@ def run_offline(
         report=reader.report,
         prepared_pair=pair,
     )
+
+
+def _with_own_yaw(
+    reader: SequenceReader,
+    config: FdrioConfig,
+    resolution: float,
+    paths: list[Path],
+    gyro: GyroIntegral | None,
+    workers: int,
+    until: float,
+    events: list[ImuEvent | ScanEvent],
+    radar_outputs: list[tuple[float, RadarMeasurement | None]],
+    times: StageTimes,
+    t0: float,
+    gt: PoseSeries | None,
+) -> Fusion:
+    """The drive started moving (``KalmanConfig.radar_yaw_until_stop``): its
+    pairs up to ``until``, the first stop that taught the bias, registered
+    again with the radar's own de-skewed yaw beside them (in place in
+    ``radar_outputs``), and the whole drive fused again. Why a second pass:
+    the workers run hundreds of scans ahead of the filter, so only the
+    filter's finished run knows where the bias was learned, and a drive that
+    starts parked (the usual case) pays nothing."""
+    count = sum(1 for t, _ in radar_outputs if t <= until)
+    outcomes = register_sequence(reader, config, resolution, paths[:count], gyro, workers=min(workers, max(1, count // 16)),
+                                 own_yaw_until=until)
+    try:
+        for outcome in outcomes:
+            times.load_and_prepare += outcome.load_seconds
+            times.register += outcome.register_seconds
+            radar_outputs[outcome.index] = (radar_outputs[outcome.index][0], outcome.measurement)
+    finally:
+        outcomes.close()
+    tick = time.perf_counter()
+    fusion = _fused(config, events, radar_outputs, t0, gt)
+    times.fusion += time.perf_counter() - tick
+    return fusion
+
+
+def _fused(config: FdrioConfig, events: list[ImuEvent | ScanEvent], radar_outputs: list[tuple[float, RadarMeasurement | None]],
+           t0: float, gt: PoseSeries | None) -> Fusion:
+    """A fusion fed ``events`` in order, each scan with its radar output."""
+    fusion = Fusion(config, t0, initial_pose(gt, t0))
+    for event in events:
+        if isinstance(event, ImuEvent):
+            fusion.on_imu(event)
+        else:
+            fusion.on_radar(*radar_outputs[event.seq])
+    return fusion
 
 
 def refuse(reader: SequenceReader, config: FdrioConfig, radar_outputs: list[tuple[float, RadarMeasurement | None]]) -> Fusion:
@@ -179,10 +229,4 @@ def refuse(reader: SequenceReader, config: FdrioConfig, radar_outputs: list[tupl
     scan_events = [e for e in events if isinstance(e, ScanEvent)]
     if len(scan_events) != len(radar_outputs):
         raise ValueError(f"{reader.root}: {len(radar_outputs)} radar outputs for {len(scan_events)} scans: not the same scan selection")
-    fusion = Fusion(config, scan_events[0].time, initial_pose(reader.ground_truth(), scan_events[0].time))
-    for event in events:
-        if isinstance(event, ImuEvent):
-            fusion.on_imu(event)
-        else:
-            fusion.on_radar(*radar_outputs[event.seq])
-    return fusion
+    return _fused(config, events, radar_outputs, scan_events[0].time, reader.ground_truth())

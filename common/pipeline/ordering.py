@@ -82,4 +82,5 @@ def measurement_from(message: OdomRadar) -> RadarMeasurement | None:
     return RadarMeasurement(
         t=message.t, t_prev=message.t_prev, vx=message.vx, vy=message.vy, wz=message.wz,
         quality=message.quality, registration=registration, accepted=message.accepted,
+        own_wz=message.own_wz if message.own_yaw else None,
     )

@@ -30,6 +30,7 @@ from ..config import FdrioConfig
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
+from ..radar.deskewed_yaw import DeskewedYaw
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from ..supervise import default_sigterm, exit_with_parent
@@ -75,6 +76,7 @@ class _Worker:
         self.gyro = gyro
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
+        self.own_yaw = DeskewedYaw(self.odometry.front_end)
 
     def decode(self, path: Path) -> tuple[RadarScan | None, str]:
         try:
@@ -95,9 +97,13 @@ class _Worker:
         except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
             return None, f"{path}: {err}"
 
-    def register_run(self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
+    def register_run(
+        self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None, own_yaw_until: float | None = None
+    ) -> list[ScanOutcome]:
         """Outcomes of the scans of ``run``; ``lookback`` are the scans just
-        before it (newest last), where its first scan's partner may be."""
+        before it (newest last), where its first scan's partner may be.
+        Gyro-turned pairs ending at or before ``own_yaw_until`` (s) also get
+        the radar's own de-skewed yaw (:mod:`fdrio.radar.deskewed_yaw`)."""
         partner: HeldScan | None = None
         for index, path in reversed(lookback):
             partner, _ = self._first(index, path)
@@ -124,6 +130,8 @@ class _Worker:
             load = time.perf_counter() - start
             try:
                 measurement = self.odometry.register(earlier, later, turn)
+                if turn is not None and own_yaw_until is not None and later.timestamp <= own_yaw_until:
+                    measurement = self.own_yaw.measure(measurement, partner.scan, scan, turn)
             except ValueError as err:  # e.g. a stamp that does not come after its partner's
                 outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
                 continue
@@ -143,9 +151,10 @@ def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float,
     _worker = _Worker(reader, config, resolution, gyro)
 
 
-def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
+def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None,
+                  own_yaw_until: float | None) -> list[ScanOutcome]:
     assert _worker is not None, "worker not initialised"
-    return _worker.register_run(run, lookback, keep)
+    return _worker.register_run(run, lookback, keep, own_yaw_until)
 
 
 def register_sequence(
@@ -157,10 +166,13 @@ def register_sequence(
     *,
     workers: int = 1,
     keep: int | None = None,
+    own_yaw_until: float | None = None,
 ) -> Iterator[ScanOutcome]:
     """Outcomes of the selected scans ``paths`` (in order), registered in
     ``workers`` processes (1: in this one). ``keep`` names the scan index
-    whose prepared pair is kept (the registration figure).
+    whose prepared pair is kept (the registration figure);
+    ``own_yaw_until``: the pairs up to that time also measure the radar's own
+    de-skewed yaw.
 
     With several workers they start at once, before the first outcome is
     asked for, and work up to ``AHEAD_RUNS_PER_WORKER`` runs ahead: the
@@ -171,15 +183,15 @@ def register_sequence(
     indexed = list(enumerate(paths))
     runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
     if workers <= 1:
-        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep)
-    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep)
+        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep, own_yaw_until)
+    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep, own_yaw_until)
     next(started)  # past its start marker: the pool is up and the first runs are submitted
     return cast(Iterator[ScanOutcome], started)
 
 
-def _registered_here(worker: _Worker, runs: list[Run], keep: int | None) -> Iterator[ScanOutcome]:
+def _registered_here(worker: _Worker, runs: list[Run], keep: int | None, own_yaw_until: float | None) -> Iterator[ScanOutcome]:
     for run, lookback in runs:
-        yield from worker.register_run(run, lookback, keep)
+        yield from worker.register_run(run, lookback, keep, own_yaw_until)
 
 
 def _registered_in_pool(
@@ -190,6 +202,7 @@ def _registered_in_pool(
     runs: list[Run],
     workers: int,
     keep: int | None,
+    own_yaw_until: float | None,
 ) -> Iterator[ScanOutcome | None]:
     """Yields None once the pool has its first runs, then the outcomes in order."""
     load_decoder_before_fork()
@@ -200,14 +213,14 @@ def _registered_in_pool(
         pending: deque[Future] = deque()
         queued = iter(runs)
         for run, lookback in queued:
-            pending.append(pool.submit(_register_run, run, lookback, keep))
+            pending.append(pool.submit(_register_run, run, lookback, keep, own_yaw_until))
             if len(pending) >= AHEAD_RUNS_PER_WORKER * workers:
                 break
         yield None
         while pending:
             outcomes = pending.popleft().result()
             for run, lookback in queued:
-                pending.append(pool.submit(_register_run, run, lookback, keep))
+                pending.append(pool.submit(_register_run, run, lookback, keep, own_yaw_until))
                 break
             yield from outcomes
     finally:

@@ -35,6 +35,7 @@ from ..config import RadarConfig
 from ..datasets.base import DatasetError
 from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
+from ..radar.deskewed_yaw import DeskewedYaw
 from ..radar.odometry import RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
@@ -76,6 +77,9 @@ class StreamTask:
     imu_wz: NDArray[np.float64]
     #: True: only becomes the worker's previous scan (a run's seam partner)
     partner_only: bool = False
+    #: a gyro-turned pair also measures the radar's own de-skewed yaw
+    #: (:mod:`fdrio.radar.deskewed_yaw`): the fusion has not learned its bias yet
+    own_yaw: bool = False
 
 
 @dataclass(frozen=True)
@@ -104,12 +108,18 @@ class _WorkerState:
     def __init__(self, config: RadarConfig) -> None:
         self.config = config
         self._odometry: dict[float, RadarOdometry] = {}
+        self._own_yaw: dict[float, DeskewedYaw] = {}
         self.previous: HeldScan | None = None
 
     def odometry(self, resolution: float) -> RadarOdometry:
         if resolution not in self._odometry:
             self._odometry[resolution] = RadarOdometry(self.config, resolution)
         return self._odometry[resolution]
+
+    def own_yaw(self, resolution: float) -> DeskewedYaw:
+        if resolution not in self._own_yaw:
+            self._own_yaw[resolution] = DeskewedYaw(self.odometry(resolution).front_end)
+        return self._own_yaw[resolution]
 
     def handle(self, task: StreamTask) -> StreamResult | None:
         try:
@@ -144,6 +154,8 @@ class _WorkerState:
             return StreamResult(task.dispatch, header, scan.timestamp, None, "")
         try:
             measurement = odometry.register(earlier, later, turn)
+            if task.own_yaw and turn is not None:
+                measurement = self.own_yaw(task.resolution).measure(measurement, previous.scan, scan, turn)
         except ValueError as err:
             return StreamResult(task.dispatch, header, None, None, str(err))
         self.previous = HeldScan(message.seq, scan, later)
@@ -247,17 +259,18 @@ class StreamRegistrar:
         return self._dispatched - self._next
 
     def dispatch(self, seq: int, payload: bytes, resolution: float, gyro: GyroIntegral | None, span: tuple[float, float] | None,
-                 usable: bool = True) -> None:
+                 usable: bool = True, own_yaw: bool = False) -> None:
         """Send one scan message (sequence number ``seq``) to its worker, with
         the gyro samples over ``span`` (its partner's and its own time) when
-        there is a gyro; ``usable`` False for a message that carries an error."""
+        there is a gyro; ``usable`` False for a message that carries an error;
+        ``own_yaw``: its pair also measures the radar's own de-skewed yaw."""
         worker = (self._dispatched // self.run_length) % len(self._tasks)
         empty = np.zeros(0)
         imu_t, imu_wz = gyro.samples(*span) if gyro is not None and span is not None else (empty, empty)
         partner = self._partner
         if worker != self._last_worker and partner is not None and 0 < seq - partner[0] <= MAX_LOOKBACK:
             self._tasks[worker].put(StreamTask(-1, partner[1], resolution, partner[2], partner[3], partner_only=True))
-        self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz))
+        self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz, own_yaw=own_yaw))
         if usable:
             self._partner = (seq, payload, imu_t, imu_wz)
         self._last_worker = worker
