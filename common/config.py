@@ -200,6 +200,13 @@ class KalmanConfig:
     #: de-skewed radar yaw is good to a few 1e-4 rad/s on the mean, far better
     #: than that and worse than what a stop teaches (README, "Presets")
     radar_yaw_until_stop: bool = False
+    #: with ``radar_yaw_until_stop``: measure the radar's own yaw on the pairs
+    #: ending at every this many scans (by index; 1: every pair). Why not every
+    #: pair: it costs several times a gyro-turned pair, and its error is
+    #: mostly systematic, so more pairs buy little: on four simulated drives
+    #: that start moving, every second pair measured 0.55 % / 0.162 deg/100m
+    #: on the mean against 0.64 / 0.190 with every pair (README, "Trajectories")
+    radar_yaw_every: int = 2
     #: with ``estimate_gyro_bias``: fuse the radar's own yaw (pairs the radar
     #: rotated itself, ``yaw_measured``) only until a stop has taught the
     #: bias, and ignore it afterwards. Why: before the first stop the bias is
@@ -496,6 +503,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
     if config.kalman.stationary_hold_after_s < 0:
         raise ConfigError(f"kalman.stationary_hold_after_s must be >= 0, got {config.kalman.stationary_hold_after_s}")
+    if config.kalman.radar_yaw_every < 1:
+        raise ConfigError(f"kalman.radar_yaw_every must be at least 1, got {config.kalman.radar_yaw_every}")
     if config.kalman.integration not in ("hold", "trapezoid"):
         raise ConfigError(f"kalman.integration must be 'hold' or 'trapezoid', got {config.kalman.integration!r}")
     if config.stream.mode not in ("lossless", "live"):

@@ -160,8 +160,9 @@ def test_streamed_run_equals_the_offline_run(
     offline_own = [m.own_wz is not None for m in offline.measurements]
     streamed_own = [o.own_yaw for o in odom if o.kind == "measurement"]
     assert all(s or not o for s, o in zip(streamed_own, offline_own))
-    if which == "sequence":  # moving from its first scan, with no stop: every pair
-        assert all(offline_own) == config.kalman.radar_yaw_until_stop
+    if which == "sequence":  # moving from its first scan, with no stop: every radar_yaw_every-th scan's pair
+        k = config.kalman
+        assert offline_own == [k.radar_yaw_until_stop and scan % k.radar_yaw_every == 0 for scan in range(1, n_scans)]
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses

@@ -97,8 +97,10 @@ class RadarPasses:
     def fused(self, config: FdrioConfig) -> PoseSeries:
         """The trajectory of ``config`` (its radar pass made on first use;
         the pass depends on the radar settings and, where they take the
-        gyro's turn, on whether the IMU is read)."""
-        key = (repr(config.radar), config.radar.gyro_prior and config.kalman.use_imu)
+        gyro's turn, on whether the IMU is read, and on whether the pairs
+        before the first stop also measure the radar's own yaw)."""
+        k = config.kalman
+        key = (repr(config.radar), config.radar.gyro_prior and k.use_imu, k.radar_yaw_until_stop and k.estimate_gyro_bias)
         if key not in self._outputs:
             self._outputs[key] = run_offline(self.reader, config, workers=self.workers, progress=self.progress).radar_outputs
         return refuse(self.reader, config, self._outputs[key]).trajectory()

@@ -16,8 +16,12 @@ one's effect on their own data, in the order they were added:
 7. + a stop counts once it has lasted 1.5 s (its gyro mean since its start
    is then the bias; shorter ones may be rolling stops in a turn);
 8. + what a stop's last moments taught the bias is taken back when it ends
-   (a pull-away in a turn starts turning before it reads as moving): the
-   default preset.
+   (a pull-away in a turn starts turning before it reads as moving);
+9. + a standstill the data begin with counts at once (a parked car is not
+   rolling);
+10. + the radar's own de-skewed yaw fused until a stop has taught the bias
+    (a drive that starts moving has no stop to learn it from): the default
+    preset.
 
 The radar front end runs twice (with and without the gyro's turn); the filter
 variants re-fuse those outputs.
@@ -41,7 +45,7 @@ def _first_refined(config: FdrioConfig) -> None:
     config.radar = dataclasses.replace(config.radar, gyro_prior=False)
     config.kalman = dataclasses.replace(
         config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, stationary_rollback=False, stationary_hold_at_start=False,
-        radar_mean_velocity=False, integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
+        radar_yaw_until_stop=False, radar_mean_velocity=False, integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
     )
 
 
@@ -62,7 +66,8 @@ STEPS: tuple[tuple[str, Change], ...] = (
     ("+ measured radar noise", _set("kalman", radar_noise=MEASURED_RADAR_NOISE)),
     ("+ a stop counts after 1.5 s", _set("kalman", stationary_hold_after_s=1.5)),
     ("+ the stop's end rolled back", _set("kalman", stationary_rollback=True)),
-    (f"+ a standstill at the start counts at once (= {DEFAULT_PRESET})", _set("kalman", stationary_hold_at_start=True)),
+    ("+ a standstill at the start counts at once", _set("kalman", stationary_hold_at_start=True)),
+    (f"+ the radar's own yaw until the first stop (= {DEFAULT_PRESET})", _set("kalman", radar_yaw_until_stop=True)),
 )
 
 
