@@ -1,6 +1,6 @@
 """Drives from a differently configured simulator, to check that the defaults carry over.
 
-Usage: ``python benchmarks/other_simulator.py boreas|mulran SEED OUT [--seconds N]``
+Usage: ``python benchmarks/other_simulator.py boreas|mulran SEED OUT [--seconds N] [--initial-rest S]``
 
 Every default of this project was chosen on drives from ``fdrio simulate``
 (a 3 s standstill at the start, a tactical-grade gyro: noise 0.002 rad/s
@@ -16,6 +16,7 @@ biased accelerometers, faster cruising, fewer and shorter stops. Then run
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from fdrio.sim.config import ImuConfig, RouteConfig, SimConfig
 from fdrio.sim.sequence import simulate_sequence
@@ -30,8 +31,10 @@ def main() -> None:
     parser.add_argument("seed", type=int)
     parser.add_argument("out")
     parser.add_argument("--seconds", type=float, default=150.0)
+    parser.add_argument("--initial-rest", type=float, default=ROUTE.initial_rest, help="standstill at the start, s (0: starts moving)")
     args = parser.parse_args()
-    config = SimConfig(seed=args.seed, seconds=args.seconds, route_config=ROUTE, imu=IMU)
+    route = dataclasses.replace(ROUTE, initial_rest=args.initial_rest)
+    config = SimConfig(seed=args.seed, seconds=args.seconds, route_config=route, imu=IMU)
     print(simulate_sequence(config, args.out, args.format))
 
 

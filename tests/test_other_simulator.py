@@ -25,3 +25,13 @@ def test_the_drive_records_the_other_imu_and_route_and_opens(tmp_path: Path, mon
     assert '"gyro_bias": -0.0025' in text and '"initial_rest": 1.5' in text
     reader = open_sequence(sequence)
     assert len(reader.scan_paths()) == 8 and reader.imu() is not None
+
+
+def test_its_initial_rest_can_be_removed(tmp_path: Path, monkeypatch) -> None:
+    spec = importlib.util.spec_from_file_location("other_simulator", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(sys, "argv", ["other_simulator.py", "mulran", "7", str(tmp_path), "--seconds", "1", "--initial-rest", "0"])
+    module.main()
+    (sequence,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert '"initial_rest": 0.0' in (sequence / SIMULATED_MARKER).read_text()

@@ -87,6 +87,18 @@ def test_cli_writes_a_named_boreas_sequence(tmp_path: Path, capsys: pytest.Captu
     assert again == root
 
 
+def test_cli_initial_rest_makes_a_drive_that_starts_moving(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["simulate", "--format", "boreas", "--seconds", "1", "--seed", "4", "--workers", "1"]
+    assert main([*args, "--out", str(tmp_path / "moving"), "--initial-rest", "0"]) == 0
+    moving = open_sequence(capsys.readouterr().out.strip().splitlines()[-1]).ground_truth()
+    assert main([*args, "--out", str(tmp_path / "parked")]) == 0
+    parked = open_sequence(capsys.readouterr().out.strip().splitlines()[-1]).ground_truth()
+    assert np.hypot(np.diff(moving.x), np.diff(moving.y)).sum() > 0.5  # under way from the first pose
+    assert np.hypot(np.diff(parked.x), np.diff(parked.y)).sum() < 1e-6  # the 3 s standstill
+    assert main([*args, "--out", str(tmp_path / "bad"), "--initial-rest", "-1"]) != 0
+    assert "--initial-rest must be >= 0" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("fmt", ["boreas", "mulran"])
 def test_a_simulated_sequence_is_marked_in_its_name_and_its_folder(tmp_path: Path, fmt: str) -> None:
     """The marker file records the seed and the configuration (not the worker

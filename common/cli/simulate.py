@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from ..datasets.base import DatasetError
@@ -28,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--route", choices=("procedural",), default="procedural", help="generated route (default; >= 2 km)")
     sim.add_argument("--seconds", type=float, help="simulate only the first N seconds of the route")
     sim.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    sim.add_argument("--initial-rest", type=float, metavar="SECONDS",
+                     help="standstill before the procedural route starts (default 3; 0: a drive that starts moving)")
     sim.add_argument("--workers", type=int, default=0, help="rendering processes (default: one per CPU)")
     sim.set_defaults(func=run_simulate)
 
@@ -49,8 +52,13 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     if args.seconds is not None and args.seconds <= 0:
         raise DatasetError(f"--seconds must be positive, got {args.seconds}")
+    if args.initial_rest is not None and (args.initial_rest < 0 or args.trajectory):
+        raise DatasetError(f"--initial-rest must be >= 0 and needs the procedural route, got {args.initial_rest}"
+                           + (" with --trajectory" if args.trajectory else ""))
     route = str(args.trajectory) if args.trajectory else args.route
     config = SimConfig(seed=args.seed, route=route, seconds=args.seconds, workers=args.workers)
+    if args.initial_rest is not None:
+        config = dataclasses.replace(config, route_config=dataclasses.replace(config.route_config, initial_rest=args.initial_rest))
     root = simulate_sequence(config, args.out, args.format)
     print(root)
     return 0
