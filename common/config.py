@@ -121,6 +121,19 @@ class RadarConfig:
     #: moves it by thousandths of a degree), it is not biased by the motion
     #: distortion, and it spares the whole rotation search
     gyro_prior: bool = False
+    #: where the filter wants the radar's own de-skewed yaw beside a
+    #: gyro-turned pair (``KalmanConfig.radar_yaw_until_stop``), measure it on
+    #: the pairs ending at every this many scans (by index; 1: every pair).
+    #: Why not every pair: it costs several times a gyro-turned pair, and its
+    #: error is mostly systematic, so more pairs buy little (README, "Presets")
+    own_yaw_every: int = 2
+    #: ... and only where the gyro turns slower than this (rad/s, bias
+    #: included: 0.02 leaves room for a bias of 0.01). Why: on a curve the
+    #: scene looks alike turned about the curve's centre and shifted along
+    #: it, so the radar trades turn for lateral shift: in one steady 0.03
+    #: rad/s curve of a simulated drive it read 40 % too little turn for 8 s,
+    #: and taught the bias twice its value
+    own_yaw_max_rate: float = 0.02
 
 
 @dataclass
@@ -199,21 +212,6 @@ class KalmanConfig:
     #: every turn carries the whole unknown bias until its first one; the
     #: de-skewed radar yaw is good to a few 1e-4 rad/s on the mean, far better
     #: than that and worse than what a stop teaches (README, "Presets")
-    radar_yaw_until_stop: bool = False
-    #: with ``radar_yaw_until_stop``: measure the radar's own yaw on the pairs
-    #: ending at every this many scans (by index; 1: every pair). Why not every
-    #: pair: it costs several times a gyro-turned pair, and its error is
-    #: mostly systematic, so more pairs buy little: on four simulated drives
-    #: that start moving, every second pair measured 0.55 % / 0.162 deg/100m
-    #: on the mean against 0.64 / 0.190 with every pair (README, "Trajectories")
-    radar_yaw_every: int = 2
-    #: with ``estimate_gyro_bias``: fuse the radar's own yaw (pairs the radar
-    #: rotated itself, ``yaw_measured``) only until a stop has taught the
-    #: bias, and ignore it afterwards. Why: before the first stop the bias is
-    #: unknown (an error of the whole bias, 0.004 rad/s on the simulated
-    #: gyro), and the de-skewed radar yaw is good to a few 1e-4 rad/s on the
-    #: mean; after it, the stops' bias is better than that and the radar's
-    #: yaw would only add its own error (README, "Presets and configuration")
     radar_yaw_until_stop: bool = False
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
@@ -503,8 +501,10 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
     if config.kalman.stationary_hold_after_s < 0:
         raise ConfigError(f"kalman.stationary_hold_after_s must be >= 0, got {config.kalman.stationary_hold_after_s}")
-    if config.kalman.radar_yaw_every < 1:
-        raise ConfigError(f"kalman.radar_yaw_every must be at least 1, got {config.kalman.radar_yaw_every}")
+    if r.own_yaw_every < 1:
+        raise ConfigError(f"radar.own_yaw_every must be at least 1, got {r.own_yaw_every}")
+    if r.own_yaw_max_rate <= 0:
+        raise ConfigError(f"radar.own_yaw_max_rate must be positive, got {r.own_yaw_max_rate}")
     if config.kalman.integration not in ("hold", "trapezoid"):
         raise ConfigError(f"kalman.integration must be 'hold' or 'trapezoid', got {config.kalman.integration!r}")
     if config.stream.mode not in ("lossless", "live"):

@@ -80,13 +80,13 @@ class BiasWatch:
         k = config.kalman
         #: the configuration wants the radar's own yaw before the first stop at all
         self.wanted = k.enabled and k.estimate_gyro_bias and k.radar_yaw_until_stop and config.radar.gyro_prior
-        self._every = k.radar_yaw_every
         self._learned = threading.Event()
 
-    def own_yaw(self, seq: int) -> bool:
-        """Whether the pair ending at scan ``seq`` should measure the radar's
-        own yaw (every ``kalman.radar_yaw_every``-th, as ``fdrio run`` does)."""
-        return self.wanted and not self._learned.is_set() and seq % self._every == 0
+    @property
+    def own_yaw(self) -> bool:
+        """Whether the next pairs should measure the radar's own yaw (where
+        ``radar.own_yaw_every`` and ``radar.own_yaw_max_rate`` ask for it)."""
+        return self.wanted and not self._learned.is_set()
 
     def on_state(self, key: str, payload: bytes) -> None:
         """A ``state`` payload (zenoh's thread); a malformed one is ignored:
@@ -259,7 +259,7 @@ class _Loop:
         while self.waiting and self.init is not None and self._covered(self.waiting[0]):
             scan = self.waiting.popleft()
             span = (self.partner_t if self.partner_t is not None else scan.t, scan.t)
-            self.registrar.dispatch(scan.seq, scan.payload, self.init.resolution, self.gyro, span, scan.usable, self.bias.own_yaw(scan.seq))
+            self.registrar.dispatch(scan.seq, scan.payload, self.init.resolution, self.gyro, span, scan.usable, self.bias.own_yaw)
             self.arrivals[scan.seq] = scan.arrived
             if scan.usable:
                 self.partner_t = scan.t

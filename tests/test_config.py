@@ -41,7 +41,8 @@ def test_a_file_overrides_the_preset_it_names(tmp_path: Path) -> None:
         ("[radar\n", "not valid TOML"),
         ("[kalman]\nstationary_hold_after_s = -1.0\n", "stationary_hold_after_s"),
         ("[stream]\ncredit_runs = 0\n", "credit_runs must be >= 1"),
-        ("[kalman]\nradar_yaw_every = 0\n", "radar_yaw_every must be at least 1"),
+        ("[radar]\nown_yaw_every = 0\n", "own_yaw_every must be at least 1"),
+        ("[radar]\nown_yaw_max_rate = 0.0\n", "own_yaw_max_rate must be positive"),
     ],
 )
 def test_bad_files_name_the_key(tmp_path: Path, text: str, named: str) -> None:

@@ -177,8 +177,10 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     before its first stop): on the distorted sweeps, whose plain turn is off
     by ~0.1 degree, it recovers the true turn as well as undistorted sweeps
     do, started from a gyro turn off by a bias of 0.004 or 0.01 rad/s times
-    the pair; and a pair's measurement carries it as ``own_wz``."""
-    front_end = RadarFrontEnd(CONFIG, RES)
+    the pair; and a pair's measurement carries it as ``own_wz`` where asked
+    (this world's 0.1 rad/s turn is a curve by the default's rule, so the
+    rule is widened here)."""
+    front_end = RadarFrontEnd(dataclasses.replace(CONFIG, own_yaw_max_rate=1.0), RES)
     own = DeskewedYaw(front_end)
     earlier, later = render(0.0), render(PERIOD)
     true_turn = YAW_RATE * PERIOD
@@ -190,5 +192,8 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     plain = RadarOdometry(dataclasses.replace(CONFIG, gyro_prior=True), RES)
     measurement = plain.register(plain.front_end.prepare(earlier), plain.front_end.prepare(later), turn=true_turn)
     assert measurement.own_wz is None and not measurement.yaw_measured
-    measured = own.measure(measurement, earlier, later, true_turn + 0.004 * PERIOD)
+    measured = own.measure(measurement, earlier, later, true_turn + 0.004 * PERIOD, index=2)
     assert abs(np.degrees(measured.own_wz * PERIOD - true_turn)) < max(0.03, 2.0 * undistorted) and measured.vx == measurement.vx
+    assert own.measure(measurement, earlier, later, true_turn, index=3).own_wz is None  # every second scan's pair only
+    on_a_curve = DeskewedYaw(RadarFrontEnd(CONFIG, RES))  # the default: 0.1 rad/s is above own_yaw_max_rate
+    assert on_a_curve.measure(measurement, earlier, later, true_turn, index=2).own_wz is None

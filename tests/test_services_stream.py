@@ -98,6 +98,17 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return simulate_sequence(config, tmp_path_factory.mktemp("sim"), "boreas", progress=False)
 
 
+@pytest.fixture(scope="module")
+def moving(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Six seconds of the simulator's drive with no standstill at the start:
+    the default measures the radar's own yaw until a stop (there is none)."""
+    from fdrio.sim.config import RouteConfig, SimConfig
+    from fdrio.sim.sequence import simulate_sequence
+
+    config = SimConfig(seed=3, seconds=6.0, workers=1, route_config=RouteConfig(initial_rest=0.0))
+    return simulate_sequence(config, tmp_path_factory.mktemp("moving"), "boreas", progress=False)
+
+
 def _config_file(folder: Path, preset: str) -> Path:
     path = folder / f"{preset}.toml"
     path.write_text(CONFIG_TOML.format(preset=preset))
@@ -128,7 +139,8 @@ def _launch(sequence: Path, tmp_path: Path, config_path: Path, **stream):
 
 @pytest.mark.parametrize(
     ("which", "preset"),
-    [("sequence", DEFAULT_PRESET), ("sequence", "paper"), pytest.param("simulated", DEFAULT_PRESET, marks=pytest.mark.slow)],
+    [("sequence", DEFAULT_PRESET), ("sequence", "paper"), pytest.param("simulated", DEFAULT_PRESET, marks=pytest.mark.slow),
+     pytest.param("moving", DEFAULT_PRESET, marks=pytest.mark.slow)],
 )
 def test_streamed_run_equals_the_offline_run(
     which: str, preset: str, request: pytest.FixtureRequest, tmp_path: Path
@@ -160,9 +172,10 @@ def test_streamed_run_equals_the_offline_run(
     offline_own = [m.own_wz is not None for m in offline.measurements]
     streamed_own = [o.own_yaw for o in odom if o.kind == "measurement"]
     assert all(s or not o for s, o in zip(streamed_own, offline_own))
-    if which == "sequence":  # moving from its first scan, with no stop: every radar_yaw_every-th scan's pair
-        k = config.kalman
-        assert offline_own == [k.radar_yaw_until_stop and scan % k.radar_yaw_every == 0 for scan in range(1, n_scans)]
+    if which == "sequence":  # a steady 0.1 rad/s turn: a curve, where the radar's own yaw is not measured
+        assert not any(streamed_own)
+    if which == "moving":  # the simulator's drive from its first scan, straight at first
+        assert any(offline_own)
     # the same poses: at the scan times, and at every event
     radar_poses = [p for p in poses if p.source == "radar"]
     scan = offline.scan_poses

@@ -77,7 +77,6 @@ class _Worker:
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
         self.own_yaw = DeskewedYaw(self.odometry.front_end)
-        self.own_yaw_every = config.kalman.radar_yaw_every
 
     def decode(self, path: Path) -> tuple[RadarScan | None, str]:
         try:
@@ -103,9 +102,9 @@ class _Worker:
     ) -> list[ScanOutcome]:
         """Outcomes of the scans of ``run``; ``lookback`` are the scans just
         before it (newest last), where its first scan's partner may be.
-        Gyro-turned pairs ending at or before ``own_yaw_until`` (s), at every
-        ``kalman.radar_yaw_every``-th scan, also get the radar's own de-skewed
-        yaw (:mod:`fdrio.radar.deskewed_yaw`)."""
+        Gyro-turned pairs ending at or before ``own_yaw_until`` (s) also get
+        the radar's own de-skewed yaw where it is asked for
+        (:meth:`fdrio.radar.deskewed_yaw.DeskewedYaw.measure`)."""
         partner: HeldScan | None = None
         for index, path in reversed(lookback):
             partner, _ = self._first(index, path)
@@ -132,8 +131,8 @@ class _Worker:
             load = time.perf_counter() - start
             try:
                 measurement = self.odometry.register(earlier, later, turn)
-                if turn is not None and own_yaw_until is not None and later.timestamp <= own_yaw_until and index % self.own_yaw_every == 0:
-                    measurement = self.own_yaw.measure(measurement, partner.scan, scan, turn)
+                if turn is not None and own_yaw_until is not None and later.timestamp <= own_yaw_until:
+                    measurement = self.own_yaw.measure(measurement, partner.scan, scan, turn, index)
             except ValueError as err:  # e.g. a stamp that does not come after its partner's
                 outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
                 continue

@@ -26,7 +26,9 @@ gyro's turn (:meth:`~fdrio.radar.odometry.RadarFrontEnd.refine_angle`).
 
 It costs several times a gyro-turned pair, so the pipeline asks for it only
 where the filter can use it: before the first stop has taught the bias
-(``KalmanConfig.radar_yaw_until_stop``).
+(``KalmanConfig.radar_yaw_until_stop``); and it is measured only on every
+``radar.own_yaw_every``-th pair and on straight road (``radar.own_yaw_max_rate``:
+on a curve the radar trades turn for a shift along it).
 """
 
 from __future__ import annotations
@@ -71,13 +73,16 @@ class DeskewedYaw:
             angle, _ = self.front_end.refine_angle(search(first), search(second), around)
         return float(angle)
 
-    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, turn: float) -> RadarMeasurement:
+    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, turn: float, index: int) -> RadarMeasurement:
         """``measurement``, a gyro-turned pair from ``earlier`` to ``later``
-        whose gyro turn is ``turn``, with the radar's own yaw rate beside it
-        (``own_wz``); a rejected pair, or one the radar rotated itself, is
+        (the scan numbered ``index``) whose gyro turn is ``turn``, with the
+        radar's own yaw rate beside it (``own_wz``) where the configuration
+        asks for it (``radar.own_yaw_every``, ``radar.own_yaw_max_rate``); a
+        rejected pair, one the radar rotated itself, or one not asked for, is
         returned as it is."""
-        if not measurement.accepted or measurement.yaw_measured:
-            return measurement
+        config = self.front_end.config
         dt = measurement.t - measurement.t_prev
+        if not measurement.accepted or measurement.yaw_measured or index % config.own_yaw_every or abs(turn) >= config.own_yaw_max_rate * dt:
+            return measurement
         angle = self.turn(earlier, later, (measurement.vx, measurement.vy, turn / dt), turn)
         return dataclasses.replace(measurement, own_wz=angle / dt)

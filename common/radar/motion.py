@@ -130,6 +130,11 @@ class Deskewer:
         self._angle = np.mod(np.arctan2(y_right, x), 2.0 * np.pi)
         self._tau_key: bytes | None = None
         self._tau: NDArray[np.float32] | None = None
+        #: the last source maps and what they were made for (timing, velocity):
+        #: both scans of a pair are de-skewed at one velocity, and on a nominal
+        #: sweep they share the timing, so the second reuses the first's maps
+        self._maps_key: tuple[bytes, tuple[float, float, float]] | None = None
+        self._maps: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
 
     def _pixel_times(self, timing: SweepTiming) -> NDArray[np.float32]:
         key = timing.key()
@@ -143,8 +148,16 @@ class Deskewer:
         """``image`` de-skewed to the mid-sweep pose for a constant ``velocity``."""
         if image.shape != (self.size, self.size):
             raise ValueError(f"image of shape {image.shape}, expected {self.size} square")
-        rows = np.empty((self.size, self.size), np.float32)
-        cols = np.empty((self.size, self.size), np.float32)
-        vx, vy, wz = (float(v) for v in velocity)
-        source_maps()(self._pixel_times(timing), self._x, self._y, vx, vy, wz, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
+        rows, cols = self._source_maps(timing, (float(velocity[0]), float(velocity[1]), float(velocity[2])))
         return cv2.remap(image, cols, rows, self._flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+    def _source_maps(self, timing: SweepTiming, velocity: tuple[float, float, float]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The (rows, columns) each pixel takes from the raw image (see :func:`_source_maps`)."""
+        tau = self._pixel_times(timing)
+        key = (self._tau_key or b"", velocity)
+        if self._maps_key != key or self._maps is None:
+            rows = np.empty((self.size, self.size), np.float32)
+            cols = np.empty((self.size, self.size), np.float32)
+            source_maps()(tau, self._x, self._y, *velocity, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
+            self._maps, self._maps_key = (rows, cols), key
+        return self._maps
