@@ -125,8 +125,10 @@ class RadarConfig:
     #: gyro-turned pair (``KalmanConfig.radar_yaw_until_stop``), measure it on
     #: the pairs ending at every this many scans (by index; 1: every pair).
     #: Why not every pair: it costs several times a gyro-turned pair, and its
-    #: error is mostly systematic, so more pairs buy little (README, "Presets")
-    own_yaw_every: int = 2
+    #: error is mostly systematic, so more pairs buy nothing: every fourth
+    #: measured as well as every second and every one on ten simulated
+    #: drives that start moving (README, "Presets")
+    own_yaw_every: int = 4
     #: ... and only where the gyro turns slower than this (rad/s, bias
     #: included: 0.02 leaves room for a bias of 0.01). Why: on a curve the
     #: scene looks alike turned about the curve's centre and shifted along

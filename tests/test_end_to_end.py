@@ -150,7 +150,7 @@ def test_a_drive_that_starts_moving_is_steered_by_the_radars_own_yaw_until_its_f
     np.testing.assert_allclose(np.c_[parallel.trajectory.x, parallel.trajectory.y, parallel.trajectory.yaw],
                                np.c_[serial.trajectory.x, serial.trajectory.y, serial.trajectory.yaw], rtol=0, atol=1e-9)
     own = [m.own_wz is not None for m in serial.measurements]
-    assert own[1] and sum(own) > len(own) / 8  # the pairs ending at every second scan, from the first
+    assert any(own) and not any(own[k] for k in range(len(own)) if (k + 1) % default.radar.own_yaw_every)  # measurement k ends at scan k + 1
     gt = reader.ground_truth()
     fused = evaluate_trajectory(gt, serial.trajectory, step=4)
     alone = evaluate_trajectory(gt, run_offline(reader, without, progress=False).trajectory, step=4)

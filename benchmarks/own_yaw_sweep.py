@@ -1,0 +1,71 @@
+"""Which pairs should measure the radar's own yaw before the first stop: a sweep.
+
+Usage: ``python benchmarks/own_yaw_sweep.py SEQ [SEQ ...] [--every 1,2,4] [--max-rate 1,0.05,0.02,0.01]``
+
+The default preset runs once per drive with the radar's own de-skewed yaw
+measured on every pair the filter wants it for (``radar.own_yaw_every = 1``,
+no limit on the turn); each setting then drops the pairs it would not have
+measured (a pair's measurement does not depend on which others are
+measured, so this is what the registration would have given) and the
+filter runs again. Printed: t % / deg/100m per drive and setting, and the
+mean over the drives. Meant for drives that start moving (``fdrio simulate
+--initial-rest 0``): on a drive that starts parked no pair is measured and
+every setting gives the same poses. README ("Presets and configuration")
+quotes the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+
+import numpy as np
+
+from fdrio.config import FdrioConfig
+from fdrio.datasets.registry import open_sequence
+from fdrio.evaluation.kitti import default_step, evaluate_trajectory
+from fdrio.pipeline.offline import refuse, run_offline
+from fdrio.presets import DEFAULT_PRESET, apply_preset
+from fdrio.radar.odometry import RadarMeasurement
+
+Outputs = list[tuple[float, RadarMeasurement | None]]
+
+
+def kept(outputs: Outputs, every: int, max_rate: float) -> Outputs:
+    """``outputs`` with ``own_wz`` only on the pairs ``radar.own_yaw_every =
+    every`` and ``radar.own_yaw_max_rate = max_rate`` would measure (by scan
+    index; the gyro's turn rate is the pair's ``wz``)."""
+    return [
+        (t, m if m is None or m.own_wz is None or (index % every == 0 and abs(m.wz) < max_rate) else dataclasses.replace(m, own_wz=None))
+        for index, (t, m) in enumerate(outputs)
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sequences", nargs="+")
+    parser.add_argument("--every", default="1,2,4", help="own_yaw_every values, comma-separated")
+    parser.add_argument("--max-rate", default="1,0.05,0.02,0.01", help="own_yaw_max_rate values (rad/s), comma-separated")
+    args = parser.parse_args()
+    settings = list(itertools.product([int(v) for v in args.every.split(",")], [float(v) for v in args.max_rate.split(",")]))
+    scores: dict[tuple[int, float], list[tuple[float, float]]] = {s: [] for s in settings}
+    for path in args.sequences:
+        reader = open_sequence(path)
+        gt, step = reader.ground_truth(), default_step(reader.format_name)
+        config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+        config.radar = dataclasses.replace(config.radar, own_yaw_every=1, own_yaw_max_rate=float("inf"))
+        outputs = run_offline(reader, config, progress=False).radar_outputs
+        line = []
+        for every, max_rate in settings:
+            m = evaluate_trajectory(gt, refuse(reader, config, kept(outputs, every, max_rate)).trajectory(), step=step)
+            scores[(every, max_rate)].append((m.translation_error_percent, m.rotation_error_deg_per_100m))
+            line.append(f"every {every}, under {max_rate:g}: {m.translation_error_percent:.2f} / {m.rotation_error_deg_per_100m:.3f}")
+        print(f"{reader.name}: " + " | ".join(line), flush=True)
+    for (every, max_rate), values in scores.items():
+        t, r = np.mean(values, axis=0)
+        print(f"mean of {len(values)}: every {every}, under {max_rate:g} rad/s: {t:.3f} % / {r:.4f} deg/100m")
+
+
+if __name__ == "__main__":
+    main()

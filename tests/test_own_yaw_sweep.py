@@ -1,0 +1,26 @@
+"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from fdrio.radar.odometry import RadarMeasurement, Registration
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_sweep.py"
+
+
+def _pair(index: int, wz: float) -> RadarMeasurement:
+    registration = Registration(1.0, 0.0, wz * 0.25, 0.9, rotation_source="gyro")
+    return RadarMeasurement(index * 0.25, (index - 1) * 0.25, 4.0, 0.0, wz, 0.9, registration, True, own_wz=wz + 0.001)
+
+
+def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
+    spec = importlib.util.spec_from_file_location("own_yaw_sweep", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.0, 0.005, 0.03, 0.01, -0.03, 0.0, 0.015], start=1)]
+    kept = module.kept(outputs, every=2, max_rate=0.02)
+    assert [m.own_wz is not None for _, m in kept[1:]] == [False, True, False, True, False, True, False]
+    assert [m.own_wz is not None for _, m in module.kept(outputs, every=1, max_rate=0.012)[1:]] == [True, True, False, True, False, True, False]
+    assert kept[0] == (0.0, None) and kept[2][1].vx == 4.0
