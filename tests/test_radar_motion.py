@@ -190,10 +190,10 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     assert max(abs(np.degrees(t - true_turn)) for t in turns) < max(0.03, 2.0 * undistorted)
     assert np.ptp(np.degrees(turns)) < 0.01
     plain = RadarOdometry(dataclasses.replace(CONFIG, gyro_prior=True), RES)
-    measurement = plain.register(plain.front_end.prepare(earlier), plain.front_end.prepare(later), turn=true_turn)
+    measurement = plain.register(plain.front_end.prepare(earlier), plain.front_end.prepare(later), turn=true_turn + 0.004 * PERIOD)
     assert measurement.own_wz is None and not measurement.yaw_measured
-    measured = own.measure(measurement, earlier, later, true_turn + 0.004 * PERIOD, index=8)
+    measured = own.measure(measurement, earlier, later, index=8)
     assert abs(np.degrees(measured.own_wz * PERIOD - true_turn)) < max(0.03, 2.0 * undistorted) and measured.vx == measurement.vx
-    assert own.measure(measurement, earlier, later, true_turn, index=6).own_wz is None  # every fourth scan's pair only
+    assert own.measure(measurement, earlier, later, index=6).own_wz is None  # every fourth scan's pair only
     on_a_curve = DeskewedYaw(RadarFrontEnd(CONFIG, RES))  # the default: 0.1 rad/s is above own_yaw_max_rate
-    assert on_a_curve.measure(measurement, earlier, later, true_turn, index=8).own_wz is None
+    assert on_a_curve.measure(measurement, earlier, later, index=8).own_wz is None

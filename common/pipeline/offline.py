@@ -21,10 +21,11 @@ from ..datasets.constants import RadarGeometry
 from ..datasets import constants
 from ..fusion.gyro import GyroIntegral
 from ..geometry import interpolate_poses
+from ..radar.deskewed_yaw import own_yaw_wanted
 from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
-from .registration import register_sequence
+from .registration import measure_own_yaw, register_sequence
 
 _DEFAULT_GEOMETRY: dict[str, RadarGeometry] = {
     "boreas": constants.BOREAS_OLD,
@@ -154,7 +155,7 @@ def run_offline(
         outcomes.close()
     until = fusion.filter.radar_yaw_until if fusion.filter is not None and gyro is not None else None
     if until is not None:
-        fusion = _with_own_yaw(reader, config, resolution, paths, gyro, workers, until, events, radar_outputs, times, t0, gt)
+        fusion = _with_own_yaw(reader, config, resolution, paths, workers, until, events, radar_outputs, times, t0, gt)
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,
@@ -177,7 +178,6 @@ def _with_own_yaw(
     config: FdrioConfig,
     resolution: float,
     paths: list[Path],
-    gyro: GyroIntegral | None,
     workers: int,
     until: float,
     events: list[ImuEvent | ScanEvent],
@@ -187,22 +187,23 @@ def _with_own_yaw(
     gt: PoseSeries | None,
 ) -> Fusion:
     """The drive started moving (``KalmanConfig.radar_yaw_until_stop``): its
-    pairs up to ``until``, the first stop that taught the bias, registered
-    again with the radar's own de-skewed yaw beside them (in place in
-    ``radar_outputs``), and the whole drive fused again. Why a second pass:
-    the workers run hundreds of scans ahead of the filter, so only the
-    filter's finished run knows where the bias was learned, and a drive that
-    starts parked (the usual case) pays nothing."""
-    count = sum(1 for t, _ in radar_outputs if t <= until)
-    outcomes = register_sequence(reader, config, resolution, paths[:count], gyro, workers=min(workers, max(1, count // 16)),
-                                 own_yaw_until=until)
-    try:
-        for outcome in outcomes:
-            times.load_and_prepare += outcome.load_seconds
-            times.register += outcome.register_seconds
-            radar_outputs[outcome.index] = (radar_outputs[outcome.index][0], outcome.measurement)
-    finally:
-        outcomes.close()
+    pairs up to ``until``, the first stop that taught the bias, that measure
+    the radar's own de-skewed yaw (:func:`fdrio.radar.deskewed_yaw.own_yaw_wanted`)
+    get it beside them (in place in ``radar_outputs``), and the whole drive
+    is fused again. Why a second pass: the workers run hundreds of scans
+    ahead of the filter, so only the filter's finished run knows where the
+    bias was learned, and a drive that starts parked (the usual case) pays
+    nothing."""
+    index_at = {t: i for i, (t, _) in enumerate(radar_outputs)}  # a pair's t_prev is its partner's time
+    jobs = [
+        (i, paths[index_at[m.t_prev]], paths[i], m)
+        for i, (t, m) in enumerate(radar_outputs)
+        if m is not None and t <= until and m.t_prev in index_at and own_yaw_wanted(config.radar, m, i)
+    ]
+    tick = time.perf_counter()
+    for i, measurement in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
+        radar_outputs[i] = (radar_outputs[i][0], measurement)
+    times.register += time.perf_counter() - tick
     tick = time.perf_counter()
     fusion = _fused(config, events, radar_outputs, t0, gt)
     times.fusion += time.perf_counter() - tick

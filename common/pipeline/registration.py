@@ -44,6 +44,13 @@ MAX_LOOKBACK = 4
 #: few numbers per scan, so the bound is for a caller that stops early)
 AHEAD_RUNS_PER_WORKER = 16
 
+#: pairs per task of the own-yaw pass (each decodes its two scans)
+OWN_YAW_CHUNK = 8
+
+#: a pair of the own-yaw pass: the later scan's index, the earlier and the
+#: later scan's files, and the pair's gyro-turned measurement
+OwnYawJob = tuple[int, Path, Path, RadarMeasurement]
+
 #: a worker's task: its (index, path) scans, and the scans just before them
 #: where its first scan's partner may be (newest last)
 Run = tuple[list[tuple[int, Path]], list[tuple[int, Path]]]
@@ -97,14 +104,9 @@ class _Worker:
         except ValueError as err:  # decoded, but not a usable sweep (too few azimuths, ...)
             return None, f"{path}: {err}"
 
-    def register_run(
-        self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None, own_yaw_until: float | None = None
-    ) -> list[ScanOutcome]:
+    def register_run(self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
         """Outcomes of the scans of ``run``; ``lookback`` are the scans just
-        before it (newest last), where its first scan's partner may be.
-        Gyro-turned pairs ending at or before ``own_yaw_until`` (s) also get
-        the radar's own de-skewed yaw where it is asked for
-        (:meth:`fdrio.radar.deskewed_yaw.DeskewedYaw.measure`)."""
+        before it (newest last), where its first scan's partner may be."""
         partner: HeldScan | None = None
         for index, path in reversed(lookback):
             partner, _ = self._first(index, path)
@@ -131,8 +133,6 @@ class _Worker:
             load = time.perf_counter() - start
             try:
                 measurement = self.odometry.register(earlier, later, turn)
-                if turn is not None and own_yaw_until is not None and later.timestamp <= own_yaw_until:
-                    measurement = self.own_yaw.measure(measurement, partner.scan, scan, turn, index)
             except ValueError as err:  # e.g. a stamp that does not come after its partner's
                 outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
                 continue
@@ -140,6 +140,21 @@ class _Worker:
             outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
             partner = HeldScan(index, scan, later)
         return outcomes
+
+    def measure_own_yaw(self, jobs: list[OwnYawJob]) -> list[tuple[int, RadarMeasurement]]:
+        """Each job's measurement with the radar's own de-skewed yaw beside it
+        (:meth:`fdrio.radar.deskewed_yaw.DeskewedYaw.measure`); a scan that no
+        longer decodes leaves its measurement as it was."""
+        out = []
+        for index, earlier_path, later_path, measurement in jobs:
+            (earlier, _), (later, _) = self.decode(earlier_path), self.decode(later_path)
+            try:
+                if earlier is not None and later is not None:
+                    measurement = self.own_yaw.measure(measurement, earlier, later, index)
+            except ValueError:  # a sweep without usable timing: the gyro-turned pair stands
+                pass
+            out.append((index, measurement))
+        return out
 
 
 _worker: _Worker | None = None
@@ -152,10 +167,33 @@ def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float,
     _worker = _Worker(reader, config, resolution, gyro)
 
 
-def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None,
-                  own_yaw_until: float | None) -> list[ScanOutcome]:
+def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
     assert _worker is not None, "worker not initialised"
-    return _worker.register_run(run, lookback, keep, own_yaw_until)
+    return _worker.register_run(run, lookback, keep)
+
+
+def _measure_own_yaw(jobs: list[OwnYawJob]) -> list[tuple[int, RadarMeasurement]]:
+    assert _worker is not None, "worker not initialised"
+    return _worker.measure_own_yaw(jobs)
+
+
+def measure_own_yaw(
+    reader: SequenceReader, config: FdrioConfig, resolution: float, jobs: list[OwnYawJob], *, workers: int = 1
+) -> list[tuple[int, RadarMeasurement]]:
+    """``fdrio run``'s second pass over a drive that started moving: the
+    radar's own de-skewed yaw beside each job's gyro-turned measurement, in
+    ``workers`` processes (1: this one). Why from the first pass's
+    measurements: the pair's translation and turn are already known, so only
+    its two scans are decoded again, and only for the pairs measured."""
+    chunks = [jobs[s : s + OWN_YAW_CHUNK] for s in range(0, len(jobs), OWN_YAW_CHUNK)]
+    if workers <= 1 or len(chunks) <= 1:
+        worker = _Worker(reader, config, resolution, None)
+        return [result for chunk in chunks for result in worker.measure_own_yaw(chunk)]
+    load_decoder_before_fork()
+    with ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, None)
+    ) as pool:
+        return [result for results in pool.map(_measure_own_yaw, chunks) for result in results]
 
 
 def register_sequence(
@@ -167,13 +205,10 @@ def register_sequence(
     *,
     workers: int = 1,
     keep: int | None = None,
-    own_yaw_until: float | None = None,
 ) -> Iterator[ScanOutcome]:
     """Outcomes of the selected scans ``paths`` (in order), registered in
     ``workers`` processes (1: in this one). ``keep`` names the scan index
-    whose prepared pair is kept (the registration figure);
-    ``own_yaw_until``: the pairs up to that time also measure the radar's own
-    de-skewed yaw.
+    whose prepared pair is kept (the registration figure).
 
     With several workers they start at once, before the first outcome is
     asked for, and work up to ``AHEAD_RUNS_PER_WORKER`` runs ahead: the
@@ -184,15 +219,15 @@ def register_sequence(
     indexed = list(enumerate(paths))
     runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
     if workers <= 1:
-        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep, own_yaw_until)
-    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep, own_yaw_until)
+        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep)
+    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep)
     next(started)  # past its start marker: the pool is up and the first runs are submitted
     return cast(Iterator[ScanOutcome], started)
 
 
-def _registered_here(worker: _Worker, runs: list[Run], keep: int | None, own_yaw_until: float | None) -> Iterator[ScanOutcome]:
+def _registered_here(worker: _Worker, runs: list[Run], keep: int | None) -> Iterator[ScanOutcome]:
     for run, lookback in runs:
-        yield from worker.register_run(run, lookback, keep, own_yaw_until)
+        yield from worker.register_run(run, lookback, keep)
 
 
 def _registered_in_pool(
@@ -203,7 +238,6 @@ def _registered_in_pool(
     runs: list[Run],
     workers: int,
     keep: int | None,
-    own_yaw_until: float | None,
 ) -> Iterator[ScanOutcome | None]:
     """Yields None once the pool has its first runs, then the outcomes in order."""
     load_decoder_before_fork()
@@ -214,14 +248,14 @@ def _registered_in_pool(
         pending: deque[Future] = deque()
         queued = iter(runs)
         for run, lookback in queued:
-            pending.append(pool.submit(_register_run, run, lookback, keep, own_yaw_until))
+            pending.append(pool.submit(_register_run, run, lookback, keep))
             if len(pending) >= AHEAD_RUNS_PER_WORKER * workers:
                 break
         yield None
         while pending:
             outcomes = pending.popleft().result()
             for run, lookback in queued:
-                pending.append(pool.submit(_register_run, run, lookback, keep, own_yaw_until))
+                pending.append(pool.submit(_register_run, run, lookback, keep))
                 break
             yield from outcomes
     finally:

@@ -155,7 +155,7 @@ class _WorkerState:
         try:
             measurement = odometry.register(earlier, later, turn)
             if task.own_yaw and turn is not None:
-                measurement = self.own_yaw(task.resolution).measure(measurement, previous.scan, scan, turn, message.seq)
+                measurement = self.own_yaw(task.resolution).measure(measurement, previous.scan, scan, message.seq)
         except ValueError as err:
             return StreamResult(task.dispatch, header, None, None, str(err))
         self.previous = HeldScan(message.seq, scan, later)

@@ -37,6 +37,7 @@ import dataclasses
 
 import numpy as np
 
+from ..config import RadarConfig
 from ..datasets.base import RadarScan
 from .motion import Deskewer, SweepTiming, Velocity
 from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement
@@ -47,6 +48,16 @@ from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement
 #: quarter degree apart places it, and a gyro bias up to 0.017 rad/s (a
 #: quarter degree in a 4 Hz pair) still falls between the outer two
 TRIAL_SPACING_DEG = 0.25
+
+
+def own_yaw_wanted(config: RadarConfig, measurement: RadarMeasurement, index: int) -> bool:
+    """Whether the pair of ``measurement`` (ending at scan ``index``) is one
+    that measures the radar's own yaw: accepted, turned by the gyro, at every
+    ``config.own_yaw_every``-th scan, and turning slower than
+    ``config.own_yaw_max_rate`` (straight road)."""
+    if not measurement.accepted or measurement.yaw_measured or index % config.own_yaw_every:
+        return False
+    return abs(measurement.registration.dyaw) < config.own_yaw_max_rate * (measurement.t - measurement.t_prev)
 
 
 class DeskewedYaw:
@@ -73,16 +84,16 @@ class DeskewedYaw:
             angle, _ = self.front_end.refine_angle(search(first), search(second), around)
         return float(angle)
 
-    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, turn: float, index: int) -> RadarMeasurement:
+    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:
         """``measurement``, a gyro-turned pair from ``earlier`` to ``later``
-        (the scan numbered ``index``) whose gyro turn is ``turn``, with the
+        (the scan numbered ``index``; its turn is the gyro's), with the
         radar's own yaw rate beside it (``own_wz``) where the configuration
         asks for it (``radar.own_yaw_every``, ``radar.own_yaw_max_rate``); a
         rejected pair, one the radar rotated itself, or one not asked for, is
         returned as it is."""
-        config = self.front_end.config
-        dt = measurement.t - measurement.t_prev
-        if not measurement.accepted or measurement.yaw_measured or index % config.own_yaw_every or abs(turn) >= config.own_yaw_max_rate * dt:
+        if not own_yaw_wanted(self.front_end.config, measurement, index):
             return measurement
+        dt = measurement.t - measurement.t_prev
+        turn = measurement.registration.dyaw
         angle = self.turn(earlier, later, (measurement.vx, measurement.vy, turn / dt), turn)
         return dataclasses.replace(measurement, own_wz=angle / dt)
