@@ -9,10 +9,12 @@ around it: a scan waits for the first IMU sample after it (in lossless mode
 the one numbered ``imu_before``; in live mode at most ``GYRO_WAIT_S``), then
 goes out with the samples its pair needs; without them the radar measures
 the rotation itself. Until the fusion says a stop has taught it the gyro bias
-(``State.bias_learned``, with ``kalman.radar_yaw_until_stop``), each
-gyro-turned pair also measures the radar's own de-skewed yaw, which the
-fusion wants meanwhile (:mod:`fdrio.radar.deskewed_yaw`); the fusion says so
-only after fusing every pair before, so none it wants goes without. Every scan gets an ``odom/radar`` message: a measurement,
+(``State.bias_learned``, with ``kalman.radar_yaw_until_stop``), the
+gyro-turned pairs ``radar.own_yaw_every`` and ``radar.own_yaw_max_rate``
+choose also measure the radar's own de-skewed yaw, which the fusion wants
+meanwhile (:mod:`fdrio.radar.deskewed_yaw`); the fusion says so only after
+fusing every pair before, so none it wants goes without. Every scan gets an
+``odom/radar`` message: a measurement,
 or an explicit "none" (first scan, unreadable scan), so the fusion service
 and the replay's credit window account for every sequence number.
 
