@@ -155,7 +155,7 @@ def run_offline(
         outcomes.close()
     until = fusion.filter.radar_yaw_until if fusion.filter is not None and gyro is not None else None
     if until is not None:
-        fusion = _with_own_yaw(reader, config, resolution, paths, workers, until, events, radar_outputs, times, t0, gt)
+        fusion = _with_own_yaw(reader, config, resolution, paths, workers, until, events, radar_outputs, times, t0, gt, progress)
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,
@@ -185,6 +185,7 @@ def _with_own_yaw(
     times: StageTimes,
     t0: float,
     gt: PoseSeries | None,
+    progress: bool,
 ) -> Fusion:
     """The drive started moving (``KalmanConfig.radar_yaw_until_stop``): its
     pairs up to ``until``, the first stop that taught the bias, that measure
@@ -201,8 +202,11 @@ def _with_own_yaw(
         if m is not None and t <= until and m.t_prev in index_at and own_yaw_wanted(config.radar, m, i)
     ]
     tick = time.perf_counter()
-    for i, measurement in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
-        radar_outputs[i] = (radar_outputs[i][0], measurement)
+    with tqdm(total=len(jobs), unit="pair", desc=f"{reader.name}: radar yaw before the first stop", disable=not progress, leave=False) as bar:
+        for results in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
+            for i, measurement in results:
+                radar_outputs[i] = (radar_outputs[i][0], measurement)
+            bar.update(len(results))
     times.register += time.perf_counter() - tick
     tick = time.perf_counter()
     fusion = _fused(config, events, radar_outputs, t0, gt)

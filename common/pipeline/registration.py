@@ -179,21 +179,23 @@ def _measure_own_yaw(jobs: list[OwnYawJob]) -> list[tuple[int, RadarMeasurement]
 
 def measure_own_yaw(
     reader: SequenceReader, config: FdrioConfig, resolution: float, jobs: list[OwnYawJob], *, workers: int = 1
-) -> list[tuple[int, RadarMeasurement]]:
+) -> Iterator[list[tuple[int, RadarMeasurement]]]:
     """``fdrio run``'s second pass over a drive that started moving: the
     radar's own de-skewed yaw beside each job's gyro-turned measurement, in
-    ``workers`` processes (1: this one). Why from the first pass's
-    measurements: the pair's translation and turn are already known, so only
-    its two scans are decoded again, and only for the pairs measured."""
+    ``workers`` processes (1: this one), a chunk of results at a time, in
+    order (for a progress bar). Why from the first pass's measurements: the
+    pair's translation and turn are already known, so only its two scans are
+    decoded again, and only for the pairs measured."""
     chunks = [jobs[s : s + OWN_YAW_CHUNK] for s in range(0, len(jobs), OWN_YAW_CHUNK)]
     if workers <= 1 or len(chunks) <= 1:
         worker = _Worker(reader, config, resolution, None)
-        return [result for chunk in chunks for result in worker.measure_own_yaw(chunk)]
+        yield from (worker.measure_own_yaw(chunk) for chunk in chunks)
+        return
     load_decoder_before_fork()
     with ProcessPoolExecutor(
         workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, None)
     ) as pool:
-        return [result for results in pool.map(_measure_own_yaw, chunks) for result in results]
+        yield from pool.map(_measure_own_yaw, chunks)
 
 
 def register_sequence(
