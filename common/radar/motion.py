@@ -89,7 +89,7 @@ def _source_maps(
     ``(t, theta)`` the sensor pose after ``tau`` seconds at the constant body
     velocity ``(vx, vy, wz)``, the arc, not the chord (exact for a constant
     velocity). One compiled pass over the image: numpy's array expressions
-    cost 6.5 ms an image, this 3.7 (both on the 2-core EPYC)."""
+    cost about 6 ms an image, this 3.5 (both on the 2-core EPYC)."""
     inverse_resolution = 1.0 / resolution
     inverse_rate = 1.0 / wz if abs(wz) >= 1e-9 else 0.0
     for i in range(tau.shape[0]):
@@ -148,10 +148,10 @@ class Deskewer:
         """``image`` de-skewed to the mid-sweep pose for a constant ``velocity``."""
         if image.shape != (self.size, self.size):
             raise ValueError(f"image of shape {image.shape}, expected {self.size} square")
-        rows, cols = self._source_maps(timing, (float(velocity[0]), float(velocity[1]), float(velocity[2])))
+        rows, cols = self._maps_for(timing, (float(velocity[0]), float(velocity[1]), float(velocity[2])))
         return cv2.remap(image, cols, rows, self._flags, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
-    def _source_maps(self, timing: SweepTiming, velocity: tuple[float, float, float]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    def _maps_for(self, timing: SweepTiming, velocity: tuple[float, float, float]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The (rows, columns) each pixel takes from the raw image (see :func:`_source_maps`)."""
         tau = self._pixel_times(timing)
         key = (self._tau_key or b"", velocity)
