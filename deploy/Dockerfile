@@ -50,6 +50,7 @@ RUN /opt/venv/bin/pip install --no-index --no-deps /dist/fdrio-*.whl \
  && python3 -c "import cv2, pyfftw, zenoh, fdrio" \
  && python3 -c "from fdrio.datasets.png_fast import compile_decoder; compile_decoder()" \
  && python3 -c "from fdrio.fusion.kf import warm_up; warm_up()" \
+ && python3 -c "from fdrio.radar.motion import source_maps; source_maps()" \
  && chmod -R a+rwX /var/cache/fdrio/numba \
  && chmod 1777 /logs /var/cache/fdrio
 WORKDIR /logs
