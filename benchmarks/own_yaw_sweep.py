@@ -22,22 +22,22 @@ import itertools
 
 import numpy as np
 
-from fdrio.config import FdrioConfig
+from fdrio.config import FdrioConfig, RadarConfig
 from fdrio.datasets.registry import open_sequence
 from fdrio.evaluation.kitti import default_step, evaluate_trajectory
 from fdrio.pipeline.offline import refuse, run_offline
 from fdrio.presets import DEFAULT_PRESET, apply_preset
+from fdrio.radar.deskewed_yaw import own_yaw_wanted
 from fdrio.radar.odometry import RadarMeasurement
 
 Outputs = list[tuple[float, RadarMeasurement | None]]
 
 
-def kept(outputs: Outputs, every: int, max_rate: float) -> Outputs:
-    """``outputs`` with ``own_wz`` only on the pairs ``radar.own_yaw_every =
-    every`` and ``radar.own_yaw_max_rate = max_rate`` would measure (by scan
-    index; the gyro's turn rate is the pair's ``wz``)."""
+def kept(outputs: Outputs, radar: RadarConfig) -> Outputs:
+    """``outputs`` with ``own_wz`` only on the pairs ``radar`` would measure
+    (:func:`fdrio.radar.deskewed_yaw.own_yaw_wanted`, the registration's rule)."""
     return [
-        (t, m if m is None or m.own_wz is None or (index % every == 0 and abs(m.wz) < max_rate) else dataclasses.replace(m, own_wz=None))
+        (t, m if m is None or m.own_wz is None or own_yaw_wanted(radar, m, index) else dataclasses.replace(m, own_wz=None))
         for index, (t, m) in enumerate(outputs)
     ]
 
@@ -58,7 +58,8 @@ def main() -> None:
         outputs = run_offline(reader, config, progress=False).radar_outputs
         line = []
         for every, max_rate in settings:
-            m = evaluate_trajectory(gt, refuse(reader, config, kept(outputs, every, max_rate)).trajectory(), step=step)
+            radar = dataclasses.replace(config.radar, own_yaw_every=every, own_yaw_max_rate=max_rate)
+            m = evaluate_trajectory(gt, refuse(reader, config, kept(outputs, radar)).trajectory(), step=step)
             scores[(every, max_rate)].append((m.translation_error_percent, m.rotation_error_deg_per_100m))
             line.append(f"every {every}, under {max_rate:g}: {m.translation_error_percent:.2f} / {m.rotation_error_deg_per_100m:.3f}")
         print(f"{reader.name}: " + " | ".join(line), flush=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from fdrio.config import RadarConfig
 from fdrio.radar.odometry import RadarMeasurement, Registration
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_sweep.py"
@@ -20,7 +21,8 @@ def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.0, 0.005, 0.03, 0.01, -0.03, 0.0, 0.015], start=1)]
-    kept = module.kept(outputs, every=2, max_rate=0.02)
+    kept = module.kept(outputs, RadarConfig(own_yaw_every=2, own_yaw_max_rate=0.02))
     assert [m.own_wz is not None for _, m in kept[1:]] == [False, True, False, True, False, True, False]
-    assert [m.own_wz is not None for _, m in module.kept(outputs, every=1, max_rate=0.012)[1:]] == [True, True, False, True, False, True, False]
+    every_pair = module.kept(outputs, RadarConfig(own_yaw_every=1, own_yaw_max_rate=0.012))
+    assert [m.own_wz is not None for _, m in every_pair[1:]] == [True, True, False, True, False, True, False]
     assert kept[0] == (0.0, None) and kept[2][1].vx == 4.0
