@@ -155,7 +155,12 @@ def run_offline(
         outcomes.close()
     until = fusion.filter.radar_yaw_until if fusion.filter is not None and gyro is not None else None
     if until is not None:
-        fusion = _with_own_yaw(reader, config, resolution, paths, workers, until, events, radar_outputs, times, t0, gt, progress)
+        tick = time.perf_counter()
+        _with_own_yaw(reader, config, resolution, paths, radar_outputs, until, workers=workers, progress=progress)
+        times.register += time.perf_counter() - tick
+        tick = time.perf_counter()
+        fusion = _fused(config, events, radar_outputs, t0, gt)
+        times.fusion += time.perf_counter() - tick
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,
@@ -178,40 +183,30 @@ def _with_own_yaw(
     config: FdrioConfig,
     resolution: float,
     paths: list[Path],
-    workers: int,
-    until: float,
-    events: list[ImuEvent | ScanEvent],
     radar_outputs: list[tuple[float, RadarMeasurement | None]],
-    times: StageTimes,
-    t0: float,
-    gt: PoseSeries | None,
+    until: float,
+    *,
+    workers: int,
     progress: bool,
-) -> Fusion:
+) -> None:
     """The drive started moving (``KalmanConfig.radar_yaw_until_stop``): its
     pairs up to ``until``, the first stop that taught the bias, that measure
     the radar's own de-skewed yaw (:func:`fdrio.radar.deskewed_yaw.own_yaw_wanted`)
-    get it beside them (in place in ``radar_outputs``), and the whole drive
-    is fused again. Why a second pass: the workers run hundreds of scans
-    ahead of the filter, so only the filter's finished run knows where the
-    bias was learned, and a drive that starts parked (the usual case) pays
-    nothing."""
+    get it beside them, in place in ``radar_outputs``; the caller fuses the
+    drive again. Why a second pass: the workers run hundreds of scans ahead
+    of the filter, so only the filter's finished run knows where the bias was
+    learned, and a drive that starts parked (the usual case) pays nothing."""
     index_at = {t: i for i, (t, _) in enumerate(radar_outputs)}  # a pair's t_prev is its partner's time
     jobs = [
         (i, paths[index_at[m.t_prev]], paths[i], m)
         for i, (t, m) in enumerate(radar_outputs)
         if m is not None and t <= until and m.t_prev in index_at and own_yaw_wanted(config.radar, m, i)
     ]
-    tick = time.perf_counter()
     with tqdm(total=len(jobs), unit="pair", desc=f"{reader.name}: radar yaw before the first stop", disable=not progress, leave=False) as bar:
         for results in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
             for i, measurement in results:
                 radar_outputs[i] = (radar_outputs[i][0], measurement)
             bar.update(len(results))
-    times.register += time.perf_counter() - tick
-    tick = time.perf_counter()
-    fusion = _fused(config, events, radar_outputs, t0, gt)
-    times.fusion += time.perf_counter() - tick
-    return fusion
 
 
 def _fused(config: FdrioConfig, events: list[ImuEvent | ScanEvent], radar_outputs: list[tuple[float, RadarMeasurement | None]],

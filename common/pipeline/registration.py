@@ -18,6 +18,7 @@ same function over the same runs, so both give the same measurements.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import time
 from collections import deque
@@ -83,7 +84,12 @@ class _Worker:
         self.gyro = gyro
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
-        self.own_yaw = DeskewedYaw(self.odometry.front_end)
+
+    @functools.cached_property
+    def own_yaw(self) -> DeskewedYaw:
+        """Made on first use: only the own-yaw pass needs it (its de-skewer's
+        pixel grids are three image-sized arrays)."""
+        return DeskewedYaw(self.odometry.front_end)
 
     def decode(self, path: Path) -> tuple[RadarScan | None, str]:
         try:
