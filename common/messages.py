@@ -253,9 +253,9 @@ class State(Message):
     #: part of every turn as bias until its next stop (the end point of a
     #: simulated drive resumed mid-run: 4.26 m off against 2.28 uninterrupted)
     gyro_bias_variance: float = field(default=0.0, metadata={"since": 7})
-    #: a stop has taught the gyro bias (``FusionFilter.bias_learned``): the
-    #: radar odometry stops measuring the radar's own yaw on it, and a
-    #: restarted fusion goes on without wanting it
+    #: a stop has taught the gyro bias (``FusionFilter.bias_learned``): a
+    #: restarted fusion goes on without wanting the radar's own yaw (the
+    #: odometry reads the same from the fusion's status, ``bias_learned``)
     bias_learned: bool = field(default=False, metadata={"since": 8})
 
     def check(self) -> None:

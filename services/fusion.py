@@ -177,6 +177,8 @@ class _Fuser:
         self.stats.set("out", self.out.pose.sent)
         self.stats.set("forced", self.order.forced)
         self.stats.set("scan_seq", self.radar.last_seq)  # the replay's credit: how far the fusion has got
+        if self.fusion.filter is not None and self.fusion.filter.bias_learned:
+            self.stats.set("bias_learned", 1)  # the odometry stops measuring the radar's own yaw
 
     def counts(self) -> dict[str, int]:
         counts = {"state": self.out.state.sent, "pose": self.out.pose.sent, "forced": self.order.forced}

@@ -9,7 +9,7 @@ around it: a scan waits for the first IMU sample after it (in lossless mode
 the one numbered ``imu_before``; in live mode at most ``GYRO_WAIT_S``), then
 goes out with the samples its pair needs; without them the radar measures
 the rotation itself. Until the fusion says a stop has taught it the gyro bias
-(``State.bias_learned``, with ``kalman.radar_yaw_until_stop``), the
+(its status's ``bias_learned``, with ``kalman.radar_yaw_until_stop``), the
 gyro-turned pairs ``radar.own_yaw_every`` and ``radar.own_yaw_max_rate``
 choose also measure the radar's own de-skewed yaw, which the fusion wants
 meanwhile (:mod:`fdrio.radar.deskewed_yaw`); the fusion says so only after
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from fdrio.bus import Bus, BusSettings, Inbox, Latest, PeerWatch, peer_limit, stop_on_signals
 from fdrio.config import FdrioConfig
 from fdrio.fusion.gyro import GyroIntegral
-from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, State, decode_all
+from fdrio.messages import Eos, Imu, Init, MessageError, OdomRadar, Scan, Status, decode_all
 from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 
 #: live mode: longest wait (s) of a scan for the IMU sample after it
@@ -75,8 +75,12 @@ def _output(result: StreamResult, latency: float) -> OdomRadar:
 
 
 class BiasWatch:
-    """Whether the fusion has said that a stop taught it the gyro bias
-    (``State.bias_learned``); while it has not, pairs measure the radar's own yaw."""
+    """Whether the fusion has said that a stop taught it the gyro bias (its
+    status counts ``bias_learned``); while it has not, pairs measure the
+    radar's own yaw. Why the status and not the state: the state comes at the
+    IMU's rate, and decoding it all in this service cost about 0.4 ms a batch
+    of 64; the status comes once a second, and a second's more pairs
+    measured only cost time."""
 
     def __init__(self, config: FdrioConfig) -> None:
         k = config.kalman
@@ -90,16 +94,16 @@ class BiasWatch:
         ``radar.own_yaw_every`` and ``radar.own_yaw_max_rate`` ask for it)."""
         return self.wanted and not self._learned.is_set()
 
-    def on_state(self, key: str, payload: bytes) -> None:
-        """A ``state`` payload (zenoh's thread); a malformed one is ignored:
-        the pairs then go on measuring, which costs time, not accuracy."""
+    def on_status(self, key: str, payload: bytes) -> None:
+        """The fusion's ``status`` payload (zenoh's thread); a malformed one is
+        ignored: the pairs then go on measuring, which costs time, not accuracy."""
         if self._learned.is_set():
             return
         try:
             message = decode_all(payload, key)[-1]
         except MessageError:
             return
-        if isinstance(message, State) and message.bias_learned:
+        if isinstance(message, Status) and message.counts.get("bias_learned"):
             self._learned.set()
 
 
@@ -119,7 +123,7 @@ def run(config: FdrioConfig, settings: BusSettings, *, stop: threading.Event | N
             bus.subscribe(bus.keys.scan, scans.push)
             bias = BiasWatch(config)
             if bias.wanted:
-                bus.subscribe(bus.keys.state, bias.on_state)
+                bus.subscribe(bus.keys.status("fusion"), bias.on_status)
             out = bus.publisher(bus.keys.odom_radar)
             eos_pub = bus.publisher(bus.keys.eos, control=True)
             if not registrar.wait_ready():
