@@ -129,15 +129,21 @@ def test_static_gyro_bias_needs_a_standstill() -> None:
     assert static_gyro_bias(imu, still) == pytest.approx(0.01)
 
 
-def test_a_drive_that_starts_moving_is_steered_by_the_radars_own_yaw_until_its_first_stop(tmp_path_factory: pytest.TempPathFactory) -> None:
+def test_a_drive_that_starts_moving_is_steered_by_the_radars_own_yaw_until_its_first_stop(
+    tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """With no standstill at the start, the default fuses the radar's own
-    de-skewed yaw until a stop teaches it the gyro bias (a second pass over
-    those pairs, ``KalmanConfig.radar_yaw_until_stop``): both drifts below the
-    same default without it, and the serial and the parallel runs agree."""
+    de-skewed yaw until a stop teaches it the gyro bias
+    (``KalmanConfig.radar_yaw_until_stop``): both drifts below the same
+    default without it. The registration's workers measure it while they
+    hold the scans, so no second pass runs; a run whose workers measured none
+    (a second pass over all of them) gives the same outputs, and so do the
+    serial and the parallel runs."""
     import dataclasses
 
     from fdrio.evaluation.kitti import evaluate_trajectory
-    from fdrio.pipeline import run_offline
+    from fdrio.pipeline import offline, run_offline
+    from fdrio.pipeline.registration import OwnYawHorizon
     from fdrio.presets import DEFAULT_PRESET
     from fdrio.sim.config import RouteConfig
 
@@ -145,10 +151,25 @@ def test_a_drive_that_starts_moving_is_steered_by_the_radars_own_yaw_until_its_f
     reader = open_sequence(simulate_sequence(config, tmp_path_factory.mktemp("moving"), "boreas", progress=False))
     default = apply_preset(FdrioConfig(), DEFAULT_PRESET)
     without = dataclasses.replace(default, kalman=dataclasses.replace(default.kalman, radar_yaw_until_stop=False))
+    second_passes: list[int] = []
+    measure = offline.measure_own_yaw
+    monkeypatch.setattr(offline, "measure_own_yaw", lambda *args, **kw: (second_passes.append(len(args[3])), measure(*args, **kw))[1])
     serial = run_offline(reader, default, workers=1, progress=False)
     parallel = run_offline(reader, default, workers=2, progress=False)
-    np.testing.assert_allclose(np.c_[parallel.trajectory.x, parallel.trajectory.y, parallel.trajectory.yaw],
-                               np.c_[serial.trajectory.x, serial.trajectory.y, serial.trajectory.yaw], rtol=0, atol=1e-9)
+    assert second_passes == []
+
+    class ClosedHorizon(OwnYawHorizon):
+        def __init__(self) -> None:
+            super().__init__()
+            self.close_at(-np.inf)
+
+    monkeypatch.setattr(offline, "OwnYawHorizon", ClosedHorizon)
+    second_pass = run_offline(reader, default, workers=2, progress=False)
+    assert len(second_passes) == 1 and second_passes[0] > 0
+    for run in (parallel, second_pass):
+        np.testing.assert_allclose(np.c_[run.trajectory.x, run.trajectory.y, run.trajectory.yaw],
+                                   np.c_[serial.trajectory.x, serial.trajectory.y, serial.trajectory.yaw], rtol=0, atol=1e-9)
+        assert [m.own_wz for m in run.measurements] == [m.own_wz for m in serial.measurements]
     own = [m.own_wz is not None for m in serial.measurements]
     assert any(own) and not any(own[k] for k in range(len(own)) if (k + 1) % default.radar.own_yaw_every)  # measurement k ends at scan k + 1
     gt = reader.ground_truth()

@@ -69,3 +69,32 @@ def test_the_workers_start_at_once_and_stop_when_the_iterator_is_closed(short_dr
     outcomes = register_sequence(reader, config, cart_resolution(config, reader.format_name), paths, None, workers=2)
     assert [o.index for o in outcomes] == list(range(len(paths)))
     assert set(multiprocessing.active_children()) == before
+
+
+@pytest.fixture(scope="module")
+def parked_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """20 s in the Boreas layout that start with the simulator's usual 3 s standstill."""
+    from fdrio.sim.config import SimConfig
+    from fdrio.sim.sequence import simulate_sequence
+
+    return simulate_sequence(SimConfig(seed=5, seconds=20.0), tmp_path_factory.mktemp("parked"), "boreas", progress=False)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_drive_that_starts_parked_closes_the_own_yaw_horizon_at_its_first_pair(parked_drive: Path, workers: int) -> None:
+    # it learns its gyro bias before it moves, so no pair measures the radar's
+    # own yaw: the workers close the horizon themselves, not waiting for the fusion
+    from fdrio.pipeline.events import ScanEvent, sensor_events
+    from fdrio.pipeline.offline import gyro_integral
+    from fdrio.pipeline.registration import OwnYawHorizon
+
+    reader = open_sequence(parked_drive)
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    scans = [e for e in sensor_events(reader, config) if isinstance(e, ScanEvent)]
+    horizon = OwnYawHorizon()
+    outcomes = list(register_sequence(reader, config, cart_resolution(config, reader.format_name), [e.path for e in scans],
+                                      gyro_integral(reader, config, scans), workers=workers, horizon=horizon))
+    measured = [o.measurement for o in outcomes if o.measurement is not None]
+    assert np.hypot(measured[0].vx, measured[0].vy) < config.kalman.stationary_speed
+    assert horizon.until == measured[0].t_prev
+    assert all(m.own_wz is None for m in measured) and len(measured) > 2 * RUN_LENGTH

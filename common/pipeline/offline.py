@@ -8,6 +8,7 @@ until the filter. The fusion stays in this process, in event order.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from dataclasses import dataclass, field
@@ -21,11 +22,10 @@ from ..datasets.constants import RadarGeometry
 from ..datasets import constants
 from ..fusion.gyro import GyroIntegral
 from ..geometry import interpolate_poses
-from ..radar.deskewed_yaw import own_yaw_wanted
 from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
-from .registration import measure_own_yaw, register_sequence
+from .registration import OwnYawHorizon, measure_own_yaw, own_yaw_useful, register_sequence
 
 _DEFAULT_GEOMETRY: dict[str, RadarGeometry] = {
     "boreas": constants.BOREAS_OLD,
@@ -125,7 +125,8 @@ def run_offline(
     paths = [e.path for e in scan_events]
     gyro = gyro_integral(reader, config, scan_events)
     workers = workers or os.cpu_count() or 1
-    outcomes = register_sequence(reader, config, resolution, paths, gyro, workers=workers, keep=keep_pair)
+    horizon = OwnYawHorizon() if gyro is not None and config.kalman.radar_yaw_until_stop and config.kalman.estimate_gyro_bias else None
+    outcomes = register_sequence(reader, config, resolution, paths, gyro, workers=workers, keep=keep_pair, horizon=horizon)
     pair = None
     n_imu = 0
     bar = tqdm(total=len(scan_events), unit="scan", desc=reader.name, disable=not progress, leave=False)
@@ -148,19 +149,23 @@ def run_offline(
             radar_outputs.append((outcome.timestamp if outcome.timestamp is not None else event.time, outcome.measurement))
             tick = time.perf_counter()
             fusion.on_radar(*radar_outputs[-1])
+            if horizon is not None and fusion.filter is not None and not fusion.filter.wants_radar_yaw:
+                horizon.close_at(fusion.filter.time)  # the bias is learned: the workers stop measuring the radar's yaw
             times.fusion += time.perf_counter() - tick
             bar.update(1)
     finally:
         bar.close()
         outcomes.close()
-    until = fusion.filter.radar_yaw_until if fusion.filter is not None and gyro is not None else None
-    if until is not None:
+    if horizon is not None and fusion.filter is not None:
+        until = fusion.filter.radar_yaw_until
+        _drop_own_yaw_after(radar_outputs, until)
         tick = time.perf_counter()
-        _with_own_yaw(reader, config, resolution, paths, radar_outputs, until, workers=workers, progress=progress)
+        measured = until is not None and _with_own_yaw(reader, config, resolution, paths, radar_outputs, until, workers=workers, progress=progress)
         times.register += time.perf_counter() - tick
-        tick = time.perf_counter()
-        fusion = _fused(config, events, radar_outputs, t0, gt)
-        times.fusion += time.perf_counter() - tick
+        if measured:
+            tick = time.perf_counter()
+            fusion = _fused(config, events, radar_outputs, t0, gt)
+            times.fusion += time.perf_counter() - tick
     times.wall = time.perf_counter() - started
     return RunResult(
         sequence=reader.name,
@@ -178,6 +183,16 @@ def run_offline(
     )
 
 
+def _drop_own_yaw_after(radar_outputs: list[tuple[float, RadarMeasurement | None]], until: float | None) -> None:
+    """Forget, in place, the radar's own yaw the workers measured after
+    ``until`` (None: on every pair), where the filter does not use it: what
+    a run hands on is then the same whatever the workers' timing (the
+    ablation and the filter sweeps fuse these outputs again)."""
+    for i, (t, m) in enumerate(radar_outputs):
+        if m is not None and m.own_wz is not None and (until is None or t > until):
+            radar_outputs[i] = (t, dataclasses.replace(m, own_wz=None))
+
+
 def _with_own_yaw(
     reader: SequenceReader,
     config: FdrioConfig,
@@ -188,25 +203,29 @@ def _with_own_yaw(
     *,
     workers: int,
     progress: bool,
-) -> None:
+) -> bool:
     """The drive started moving (``KalmanConfig.radar_yaw_until_stop``): its
-    pairs up to ``until``, the first stop that taught the bias, that measure
-    the radar's own de-skewed yaw (:func:`fdrio.radar.deskewed_yaw.own_yaw_wanted`)
-    get it beside them, in place in ``radar_outputs``; the caller fuses the
-    drive again. Why a second pass: the workers run hundreds of scans ahead
-    of the filter, so only the filter's finished run knows where the bias was
-    learned, and a drive that starts parked (the usual case) pays nothing."""
+    useful pairs up to ``until``, the first stop that taught the bias
+    (:func:`fdrio.pipeline.registration.own_yaw_useful`), that the workers
+    did not measure the radar's own yaw on get it beside them, in place in
+    ``radar_outputs``; True when there were any (the caller then fuses the
+    drive again). Why the workers may have missed some: they run ahead of
+    the filter, so only the filter knows where the bias was learned, and
+    the horizon closes when it does (see :class:`OwnYawHorizon`)."""
     index_at = {t: i for i, (t, _) in enumerate(radar_outputs)}  # a pair's t_prev is its partner's time
     jobs = [
         (i, paths[index_at[m.t_prev]], paths[i], m)
         for i, (t, m) in enumerate(radar_outputs)
-        if m is not None and t <= until and m.t_prev in index_at and own_yaw_wanted(config.radar, m, i)
+        if m is not None and m.own_wz is None and t <= until and m.t_prev in index_at and own_yaw_useful(config, m, i)
     ]
+    if not jobs:
+        return False
     with tqdm(total=len(jobs), unit="pair", desc=f"{reader.name}: radar yaw before the first stop", disable=not progress, leave=False) as bar:
         for results in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
             for i, measurement in results:
                 radar_outputs[i] = (radar_outputs[i][0], measurement)
             bar.update(len(results))
+    return True
 
 
 def _fused(config: FdrioConfig, events: list[ImuEvent | ScanEvent], radar_outputs: list[tuple[float, RadarMeasurement | None]],

@@ -14,11 +14,22 @@ against the newest readable scan among the ``MAX_LOOKBACK`` before it
 (unreadable scans are skipped and reported); with none there, it starts a new
 chain (no measurement, as the first scan). The serial run (one worker) is the
 same function over the same runs, so both give the same measurements.
+
+A drive that starts moving also wants the radar's own de-skewed yaw on some
+pairs until its first stop has taught the gyro bias
+(``KalmanConfig.radar_yaw_until_stop``). The workers measure it while they
+hold the pair's two scans, up to an :class:`OwnYawHorizon` that the fusion
+closes when the bias is learned; a drive whose first pair stands still
+closes it at once (it learns its bias before it moves). Workers run ahead
+of the fusion, so they may measure a few pairs past the horizon: the
+caller drops those (:func:`own_yaw_useful`), and measures any pair before
+it that they missed (:func:`measure_own_yaw`).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import multiprocessing
 import time
 from collections import deque
@@ -31,7 +42,7 @@ from ..config import FdrioConfig
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
-from ..radar.deskewed_yaw import DeskewedYaw
+from ..radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from ..supervise import default_sigterm, exit_with_parent
@@ -57,6 +68,34 @@ OwnYawJob = tuple[int, Path, Path, RadarMeasurement]
 Run = tuple[list[tuple[int, Path]], list[tuple[int, Path]]]
 
 
+def own_yaw_useful(config: FdrioConfig, measurement: RadarMeasurement, index: int) -> bool:
+    """Whether the pair of ``measurement`` (ending at scan ``index``) measures
+    the radar's own yaw (:func:`~fdrio.radar.deskewed_yaw.own_yaw_wanted`)
+    and moves: the filter fuses it only on a moving pair."""
+    if not own_yaw_wanted(config.radar, measurement, index):
+        return False
+    return math.hypot(measurement.vx, measurement.vy) >= config.kalman.stationary_speed
+
+
+class OwnYawHorizon:
+    """The time after which the workers stop measuring the radar's own yaw
+    while they register: shared memory, made before the workers fork, so
+    the fusion in the main process can close it while they run."""
+
+    def __init__(self) -> None:
+        self._until = multiprocessing.get_context("fork").RawValue("d", math.inf)
+
+    @property
+    def until(self) -> float:
+        """Pairs ending after this time (s) do not measure it."""
+        return float(self._until.value)
+
+    def close_at(self, t: float) -> None:
+        """No pair after ``t`` needs it (it only ever moves earlier)."""
+        if t < self._until.value:
+            self._until.value = t
+
+
 @dataclass(frozen=True)
 class ScanOutcome:
     """What registration made of one selected scan."""
@@ -78,10 +117,14 @@ class ScanOutcome:
 class _Worker:
     """A reader and a radar odometry of one process (FFTW plans are per process)."""
 
-    def __init__(self, reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
+    def __init__(self, reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None,
+                 horizon: OwnYawHorizon | None = None) -> None:
         self.reader = reader
+        self.config = config
         self.odometry = RadarOdometry(config.radar, resolution)
         self.gyro = gyro
+        #: with one, pairs up to it also measure the radar's own yaw
+        self.horizon = horizon
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
 
@@ -142,10 +185,30 @@ class _Worker:
             except ValueError as err:  # e.g. a stamp that does not come after its partner's
                 outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
                 continue
+            if self.horizon is not None:
+                measurement = self._with_own_yaw(measurement, partner.scan, scan, index, first=not lookback and not any(o.measurement for o in outcomes))
             kept = (earlier, later) if index == keep else None
             outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
             partner = HeldScan(index, scan, later)
         return outcomes
+
+    def _with_own_yaw(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int, first: bool) -> RadarMeasurement:
+        """The gyro-turned ``measurement`` with the radar's own yaw beside it
+        when it is useful and before the horizon; the drive's ``first`` pair,
+        standing still, closes the horizon (a parked start learns its bias
+        before it moves: see the module's docstring)."""
+        assert self.horizon is not None
+        if first and measurement.accepted and math.hypot(measurement.vx, measurement.vy) < self.config.kalman.stationary_speed:
+            self.horizon.close_at(measurement.t_prev)
+        if measurement.t > self.horizon.until or not own_yaw_useful(self.config, measurement, index):
+            return measurement
+        return self._own_yaw_measured(measurement, earlier, later, index)
+
+    def _own_yaw_measured(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:
+        try:
+            return self.own_yaw.measure(measurement, earlier, later, index)
+        except ValueError:  # a sweep without usable timing: the gyro-turned pair stands
+            return measurement
 
     def measure_own_yaw(self, jobs: list[OwnYawJob]) -> list[tuple[int, RadarMeasurement]]:
         """Each job's measurement with the radar's own de-skewed yaw beside it
@@ -154,11 +217,8 @@ class _Worker:
         out = []
         for index, earlier_path, later_path, measurement in jobs:
             (earlier, _), (later, _) = self.decode(earlier_path), self.decode(later_path)
-            try:
-                if earlier is not None and later is not None:
-                    measurement = self.own_yaw.measure(measurement, earlier, later, index)
-            except ValueError:  # a sweep without usable timing: the gyro-turned pair stands
-                pass
+            if earlier is not None and later is not None:
+                measurement = self._own_yaw_measured(measurement, earlier, later, index)
             out.append((index, measurement))
         return out
 
@@ -166,11 +226,12 @@ class _Worker:
 _worker: _Worker | None = None
 
 
-def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None) -> None:
+def _init_worker(reader: SequenceReader, config: FdrioConfig, resolution: float, gyro: GyroIntegral | None,
+                 horizon: OwnYawHorizon | None) -> None:
     global _worker
     exit_with_parent()  # a worker never outlives its run, even one killed with SIGKILL
     default_sigterm()
-    _worker = _Worker(reader, config, resolution, gyro)
+    _worker = _Worker(reader, config, resolution, gyro, horizon)
 
 
 def _register_run(run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
@@ -187,8 +248,10 @@ def measure_own_yaw(
     reader: SequenceReader, config: FdrioConfig, resolution: float, jobs: list[OwnYawJob], *, workers: int = 1
 ) -> Iterator[list[tuple[int, RadarMeasurement]]]:
     """``fdrio run``'s second pass over a drive that started moving: the
-    radar's own de-skewed yaw beside each job's gyro-turned measurement, in
-    ``workers`` processes (1: this one), a chunk of results at a time, in
+    radar's own de-skewed yaw beside each job's gyro-turned measurement, for
+    the pairs before the first stop that the registration's workers did not
+    measure (they ran ahead of the fusion, past a horizon not yet closed),
+    in ``workers`` processes (1: this one), a chunk of results at a time, in
     order (for a progress bar). Why from the first pass's measurements: the
     pair's translation and turn are already known, so only its two scans are
     decoded again, and only for the pairs measured."""
@@ -199,7 +262,7 @@ def measure_own_yaw(
         return
     load_decoder_before_fork()
     with ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, None)
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, None, None)
     ) as pool:
         yield from pool.map(_measure_own_yaw, chunks)
 
@@ -213,10 +276,12 @@ def register_sequence(
     *,
     workers: int = 1,
     keep: int | None = None,
+    horizon: OwnYawHorizon | None = None,
 ) -> Iterator[ScanOutcome]:
     """Outcomes of the selected scans ``paths`` (in order), registered in
     ``workers`` processes (1: in this one). ``keep`` names the scan index
-    whose prepared pair is kept (the registration figure).
+    whose prepared pair is kept (the registration figure); with a
+    ``horizon``, the useful pairs before it also measure the radar's own yaw.
 
     With several workers they start at once, before the first outcome is
     asked for, and work up to ``AHEAD_RUNS_PER_WORKER`` runs ahead: the
@@ -227,8 +292,8 @@ def register_sequence(
     indexed = list(enumerate(paths))
     runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
     if workers <= 1:
-        return _registered_here(_Worker(reader, config, resolution, gyro), runs, keep)
-    started = _registered_in_pool(reader, config, resolution, gyro, runs, workers, keep)
+        return _registered_here(_Worker(reader, config, resolution, gyro, horizon), runs, keep)
+    started = _registered_in_pool((reader, config, resolution, gyro, horizon), runs, workers, keep)
     next(started)  # past its start marker: the pool is up and the first runs are submitted
     return cast(Iterator[ScanOutcome], started)
 
@@ -238,20 +303,12 @@ def _registered_here(worker: _Worker, runs: list[Run], keep: int | None) -> Iter
         yield from worker.register_run(run, lookback, keep)
 
 
-def _registered_in_pool(
-    reader: SequenceReader,
-    config: FdrioConfig,
-    resolution: float,
-    gyro: GyroIntegral | None,
-    runs: list[Run],
-    workers: int,
-    keep: int | None,
-) -> Iterator[ScanOutcome | None]:
-    """Yields None once the pool has its first runs, then the outcomes in order."""
+def _registered_in_pool(worker_args: tuple, runs: list[Run], workers: int, keep: int | None) -> Iterator[ScanOutcome | None]:
+    """Yields None once the pool has its first runs, then the outcomes in
+    order; each process makes its own worker of ``worker_args`` (those of
+    :func:`_init_worker`: its FFTW plans are its own)."""
     load_decoder_before_fork()
-    pool = ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, gyro)
-    )
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=worker_args)
     try:
         pending: deque[Future] = deque()
         queued = iter(runs)
