@@ -113,6 +113,12 @@ class RadarConfig:
     #: Off in the refined preset too: on the simulated drives it removes that
     #: bias and nearly halves radar-only drift, but the fused drift got worse
     motion_compensation: bool = False
+    #: where scans are de-skewed (``motion_compensation``, and the radar's own
+    #: yaw of ``KalmanConfig.radar_yaw_until_stop``), also undo the FMCW
+    #: Doppler range shift with this constant, seconds per m/s of closing
+    #: speed. None: the scan's sensor's, which the readers set (Boreas and
+    #: MulRan 0.049, Oxford none: ``fdrio.datasets.constants``); 0: do not
+    doppler_beta: float | None = None
     #: take each pair's rotation from the IMU: the later image is turned back
     #: by the gyro's integrated turn over the pair (when the IMU covers it)
     #: instead of by a radar estimate, and the radar then measures the
@@ -136,6 +142,13 @@ class RadarConfig:
     #: rad/s curve of a simulated drive it read 40 % too little turn for 8 s,
     #: and taught the bias twice its value
     own_yaw_max_rate: float = 0.02
+    #: ... found by this many parabolas through three trials, each centred
+    #: on the last one's vertex (the first on the gyro's turn). Why two: a
+    #: parabola through trials centred off the correlation's top leans its
+    #: vertex towards the centre trial, so one alone gave back part of the
+    #: gyro bias the measurement must teach; a third moved nothing more
+    #: (README, "Presets"). Each costs three full-size trials
+    own_yaw_centrings: int = 2
 
 
 @dataclass
@@ -501,10 +514,14 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.skip must be >= 1, got {r.skip}")
     if r.resolution is not None and r.resolution <= 0:
         raise ConfigError(f"radar.resolution must be positive, got {r.resolution}")
+    if r.doppler_beta is not None and not 0.0 <= r.doppler_beta < 1.0:
+        raise ConfigError(f"radar.doppler_beta must be in [0, 1) seconds, got {r.doppler_beta}")
     if config.kalman.stationary_hold_after_s < 0:
         raise ConfigError(f"kalman.stationary_hold_after_s must be >= 0, got {config.kalman.stationary_hold_after_s}")
     if r.own_yaw_every < 1:
         raise ConfigError(f"radar.own_yaw_every must be at least 1, got {r.own_yaw_every}")
+    if r.own_yaw_centrings < 1:
+        raise ConfigError(f"radar.own_yaw_centrings must be at least 1, got {r.own_yaw_centrings}")
     if r.own_yaw_max_rate <= 0:
         raise ConfigError(f"radar.own_yaw_max_rate must be positive, got {r.own_yaw_max_rate}")
     if config.kalman.integration not in ("hold", "trapezoid"):

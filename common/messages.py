@@ -40,8 +40,9 @@ from numpy.typing import NDArray
 #: (version 3 added ``State.imu_seq``, ``State.radar_seq``, ``State.radar_t``;
 #: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``;
 #: version 6 the batch, :data:`BATCH_SCHEMA`; version 7 ``State.gyro_bias_variance``;
-#: version 8 ``OdomRadar.own_yaw``, ``OdomRadar.own_wz``, ``State.bias_learned``)
-SCHEMA_VERSION = 8
+#: version 8 ``OdomRadar.own_yaw``, ``OdomRadar.own_wz``, ``State.bias_learned``;
+#: version 9 ``Scan.doppler_beta``)
+SCHEMA_VERSION = 9
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -160,6 +161,9 @@ class Scan(Message):
     error: str = ""
     encoded: bytes = field(default=b"", metadata={"since": 5})
     encoding: str = field(default="", metadata={"since": 5})
+    #: the sensor's Doppler constant (``RadarScan.doppler_beta``, s) of a
+    #: decoded sweep; an encoded one gets its format's from the decoder
+    doppler_beta: float = field(default=0.0, metadata={"since": 9})
 
     def check(self) -> None:
         n_az = self.power.shape[0]

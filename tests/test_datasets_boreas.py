@@ -52,6 +52,7 @@ def test_resolution_follows_the_firmware_date(tmp_path: Path) -> None:
     assert [s.range_resolution for s in scans] == [0.0596, 0.04381]
     assert [s.n_bins for s in scans] == [3360, 6848]
     assert all(s.range_offset == -0.31 for s in scans)
+    assert all(s.doppler_beta == 0.049 for s in scans)  # the CIR304-H's Doppler constant, both firmwares
     # file name = stamp of azimuth row 199 = library scan time
     assert sorted(int(p.stem) for p in (tmp_path / "radar").glob("*.png")) == [BEFORE_US, AFTER_US]
     with pytest.raises(ValueError, match="3360 bins"):

@@ -38,6 +38,7 @@ def test_scan_time_is_the_middle_azimuth_before_the_end_stamp(tmp_path: Path) ->
     assert np.allclose(np.diff(scan.azimuth_times), 0.25 / 400, atol=1e-6)
     assert scan.azimuths[0] == 0.0 and scan.azimuths[100] == pytest.approx(np.pi / 2)
     assert scan.range_resolution == pytest.approx(0.0595238)
+    assert scan.doppler_beta == 0.049
 
 
 def test_round_trip(tmp_path: Path) -> None:

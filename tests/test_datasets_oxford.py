@@ -23,6 +23,7 @@ def test_real_scans_decode_with_the_oxford_geometry(oxford_tiny: Path) -> None:
     for scan, stamp in zip(scans, names):
         assert scan.power.shape == (400, 3768) and scan.power.dtype == np.uint8
         assert scan.range_resolution == 0.0432 and scan.range_offset == 0.0
+        assert scan.doppler_beta == 0.0  # none published for the CTS350-X
         # file name = first azimuth; scan time = middle azimuth (row 199), a quarter sweep later
         assert round(scan.azimuth_times[0] * 1e6) == stamp
         assert scan.timestamp == scan.azimuth_times[199]

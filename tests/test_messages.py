@@ -19,7 +19,7 @@ def _scan(n_az: int = 8, n_bins: int = 16) -> m.Scan:
         power=rng.integers(0, 256, (n_az, n_bins), dtype=np.uint8),
         azimuths=np.linspace(0, 2 * np.pi, n_az, endpoint=False),
         azimuth_times=1.6e9 + np.arange(n_az) * 1e-3,
-        range_resolution=0.0596, range_offset=-0.31, source="radar/1.png",
+        range_resolution=0.0596, range_offset=-0.31, source="radar/1.png", doppler_beta=0.049,
     )
 
 

@@ -46,8 +46,10 @@ def pose(t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return SPEED / YAW_RATE * np.sin(YAW_RATE * t), SPEED / YAW_RATE * (1.0 - np.cos(YAW_RATE * t)), YAW_RATE * t
 
 
-def render(timestamp: float, distorted: bool = True) -> RadarScan:
-    """One sweep whose middle azimuth (row N_AZ // 2 - 1) is at ``timestamp``."""
+def render(timestamp: float, distorted: bool = True, doppler_beta: float = 0.0) -> RadarScan:
+    """One sweep whose middle azimuth (row N_AZ // 2 - 1) is at ``timestamp``;
+    with ``doppler_beta`` (s) each range is read that much times the closing
+    speed too short (an FMCW radar's Doppler shift), and the scan says so."""
     azimuth_times = timestamp + (np.arange(N_AZ) - (N_AZ // 2 - 1)) * (PERIOD / N_AZ)
     step = 2.0 * np.pi / N_AZ
     wx, wy = world()
@@ -58,7 +60,9 @@ def render(timestamp: float, distorted: bool = True) -> RadarScan:
         dx, dy = wx - px, wy - py
         xs, ys = np.cos(yaw) * dx + np.sin(yaw) * dy, -np.sin(yaw) * dx + np.cos(yaw) * dy
         row = np.mod(np.arctan2(-ys, xs), 2.0 * np.pi) / step
-    rng_bin = np.hypot(xs, ys) / RANGE_RES
+    distance = np.hypot(xs, ys)
+    closing = SPEED * xs / distance  # the sensor drives forward at SPEED
+    rng_bin = (distance - doppler_beta * closing) / RANGE_RES
     power = np.zeros((N_AZ, N_BINS))
     rows = np.floor(row)[:, None, None] + np.arange(-3, 4)[None, :, None]
     bins = np.floor(rng_bin)[:, None, None] + np.arange(-9, 10)[None, None, :]
@@ -67,7 +71,7 @@ def render(timestamp: float, distorted: bool = True) -> RadarScan:
     inside = (bins >= 0) & (bins < N_BINS)
     np.add.at(power, (np.mod(rows[inside], N_AZ).astype(int), bins[inside].astype(int)), value[inside])
     power = np.clip(power * 200.0, 0, 255).astype(np.uint8)
-    return RadarScan(timestamp, azimuth_times, np.arange(N_AZ) * step, power, RANGE_RES, 0.0, f"synthetic@{timestamp:.2f}")
+    return RadarScan(timestamp, azimuth_times, np.arange(N_AZ) * step, power, RANGE_RES, 0.0, f"synthetic@{timestamp:.2f}", doppler_beta)
 
 
 CONFIG = refined_radar_config(RadarConfig(image_size=SIZE))
@@ -121,10 +125,10 @@ def test_deskewed_image_is_the_mid_sweep_snapshot():
     assert after < 0.25 * before  # 0.17 measured; without the yaw rate term 0.31
 
 
-def _maps(tau: np.ndarray, point: tuple[float, float], velocity: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+def _maps(tau: np.ndarray, point: tuple[float, float], velocity: tuple[float, float, float], beta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = np.empty_like(tau), np.empty_like(tau)
     x, y = (np.full_like(tau, v) for v in point)
-    source_maps()(tau, x, y, *velocity, 1.0, 0.0, rows, cols)
+    source_maps()(tau, x, y, *velocity, beta, 1.0, 0.0, rows, cols)
     return -rows, -cols  # with resolution 1 and centre 0: the source point q itself
 
 
@@ -139,6 +143,37 @@ def test_a_pixel_takes_the_point_seen_from_the_pose_on_the_arc():
     expected_y = -np.sin(yaw) * (point[0] - x) + np.cos(yaw) * (point[1] - y)
     np.testing.assert_allclose(_maps(tau, point, VELOCITY), [expected_x, expected_y], atol=1e-4)
     np.testing.assert_allclose(_maps(tau, point, (3.0, -1.0, 0.0)), [point[0] - 3.0 * tau, point[1] + 1.0 * tau], atol=1e-5)
+
+
+def test_a_pixel_takes_the_point_where_the_doppler_shift_put_it():
+    """With a Doppler constant the source is that point moved towards the
+    sensor by beta times the speed the sensor closes on it: ``q - beta (v . u) u``."""
+    tau = np.zeros((1, 2), np.float32)
+    point, velocity, beta = np.array([12.0, -7.0]), (3.0, -1.0, 0.0), 0.049
+    unit = point / np.linalg.norm(point)
+    closing = velocity[0] * unit[0] + velocity[1] * unit[1]
+    expected = point - beta * closing * unit
+    np.testing.assert_allclose(np.array(_maps(tau, tuple(point), velocity, beta))[:, 0, 0], expected, atol=1e-5)
+    np.testing.assert_allclose(np.array(_maps(tau, tuple(point), (0.0, 0.0, 0.0), beta))[:, 0, 0], point, atol=1e-5)
+
+
+def test_deskewing_also_undoes_the_doppler_shift_the_scan_declares():
+    """A sweep read with a Doppler shift (0.98 m straight ahead at 20 m/s) and
+    de-skewed with the constant it carries comes out as near the snapshot
+    as a sweep without Doppler does (measured: 8.0 against 6.9); de-skewed
+    without it, five times farther (39.2)."""
+    front_end = RadarFrontEnd(CONFIG, RES)
+    snapshot = front_end.cartesian(render(1.0, distorted=False))
+    shifted, plain = render(1.0, doppler_beta=0.049), render(1.0)
+    assert SweepTiming.of_scan(shifted).doppler_beta == 0.049
+
+    def error(scan: RadarScan, deskewer: Deskewer) -> float:
+        return float(np.linalg.norm(deskewer(front_end.cartesian(scan), SweepTiming.of_scan(scan), VELOCITY) - snapshot))
+
+    undone, left_in = error(shifted, Deskewer(SIZE, RES, "cubic")), error(shifted, Deskewer(SIZE, RES, "cubic", doppler_beta=0.0))
+    without_doppler = error(plain, Deskewer(SIZE, RES, "cubic"))
+    assert undone < 1.25 * without_doppler
+    assert left_in > 4.0 * undone
 
 
 def test_zero_velocity_leaves_the_image_unchanged():
@@ -177,7 +212,7 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     before its first stop): on the distorted sweeps, whose plain turn is off
     by ~0.1 degree, it recovers the true turn as well as undistorted sweeps
     do, started from a gyro turn off by a bias of 0.004 or 0.01 rad/s times
-    the pair; and a pair's measurement carries it as ``own_wz`` where asked
+    the pair, and ends nearly where it would from the true turn; and a pair's measurement carries it as ``own_wz`` where asked
     (this world's 0.1 rad/s turn is a curve by the default's rule, so the
     rule is widened here)."""
     front_end = RadarFrontEnd(dataclasses.replace(CONFIG, own_yaw_max_rate=1.0), RES)
@@ -188,7 +223,15 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     undistorted = abs(np.degrees(snapshot.dyaw - true_turn))
     turns = [own.turn(earlier, later, VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01)]
     assert max(abs(np.degrees(t - true_turn)) for t in turns) < max(0.03, 2.0 * undistorted)
-    assert np.ptp(np.degrees(turns)) < 0.01
+    for pair in ((earlier, later), (render(1.0), render(1.0 + PERIOD))):
+        # re-centred on its first vertex, the search ends where it would have
+        # from the true turn (measured: 0.0001 and 0.0008 degrees apart;
+        # one parabola alone, 0.002 and 0.007: the start leaked into it)
+        starts = [own.turn(*pair, VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01, 0.01)]
+        assert np.ptp(np.degrees(starts)) < 0.0015
+    one_parabola = DeskewedYaw(RadarFrontEnd(dataclasses.replace(front_end.config, own_yaw_centrings=1), RES))
+    starts = [one_parabola.turn(render(1.0), render(1.0 + PERIOD), VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01, 0.01)]
+    assert np.ptp(np.degrees(starts)) > 0.004
     plain = RadarOdometry(dataclasses.replace(CONFIG, gyro_prior=True), RES)
     measurement = plain.register(plain.front_end.prepare(earlier), plain.front_end.prepare(later), turn=true_turn + 0.004 * PERIOD)
     assert measurement.own_wz is None and not measurement.yaw_measured
@@ -197,3 +240,21 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     assert own.measure(measurement, earlier, later, index=6).own_wz is None  # every fourth scan's pair only
     on_a_curve = DeskewedYaw(RadarFrontEnd(CONFIG, RES))  # the default: 0.1 rad/s is above own_yaw_max_rate
     assert on_a_curve.measure(measurement, earlier, later, index=8).own_wz is None
+
+
+def test_the_deskewed_yaw_of_doppler_shifted_sweeps_is_that_of_sweeps_without():
+    """The turn DeskewedYaw measures on sweeps read with a Doppler shift:
+    with the scans' constant undone it stays near the turn of the same pairs
+    rendered without Doppler (measured: 0.003 to 0.008 degrees away); left
+    in, it moves away by about 0.02 degrees a pair, all the same way."""
+    config = dataclasses.replace(CONFIG, own_yaw_max_rate=1.0)
+    undone, left_in = DeskewedYaw(RadarFrontEnd(config, RES)), DeskewedYaw(RadarFrontEnd(dataclasses.replace(config, doppler_beta=0.0), RES))
+    true_turn = YAW_RATE * PERIOD
+    away_undone, away_left_in = [], []
+    for t in (0.0, 1.0, 2.0):
+        shifted = render(t, doppler_beta=0.049), render(t + PERIOD, doppler_beta=0.049)
+        without = undone.turn(render(t), render(t + PERIOD), VELOCITY, true_turn)
+        away_undone.append(np.degrees(undone.turn(*shifted, VELOCITY, true_turn) - without))
+        away_left_in.append(np.degrees(left_in.turn(*shifted, VELOCITY, true_turn) - without))
+    assert np.mean(np.abs(away_undone)) < 0.5 * np.mean(np.abs(away_left_in))  # measured 0.3
+    assert np.all(np.array(away_left_in) < 0.0)

@@ -15,7 +15,7 @@ from fdrio.config import FdrioConfig
 from fdrio.datasets.base import DatasetError, RadarScan
 from fdrio.datasets.registry import decode_scan, open_sequence
 from fdrio.pipeline.events import ScanEvent
-from fdrio.pipeline.scan_messages import radar_scan_of, stored_scan_message
+from fdrio.pipeline.scan_messages import decoded_scan_message, radar_scan_of, stored_scan_message
 from fdrio.pipeline.stream_registration import StreamTask, _WorkerState
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 from fdrio.services.replay import ScanSource
@@ -40,6 +40,9 @@ def test_a_stored_scan_decodes_to_the_readers_scan_in_every_layout(oxford_tiny: 
         assert message.power.size == 0 and message.encoded == path.read_bytes()
         assert message.t == reader.read_scan(path).timestamp
         _assert_same_scan(radar_scan_of(message), reader.read_scan(path))
+        # decoded, as a driver sends it: the sensor's Doppler constant travels too
+        decoded = m.decode(m.encode(decoded_scan_message(ScanEvent(1, message.time, path), reader.read_scan(path), 0)))
+        _assert_same_scan(radar_scan_of(decoded), reader.read_scan(path))
 
 
 def test_a_decoded_scan_message_gives_its_own_arrays_back() -> None:

@@ -67,6 +67,10 @@ class RadarScan:
     range_resolution: float
     range_offset: float
     source: str = ""
+    #: the sensor's Doppler range shift per m/s of closing speed, seconds
+    #: (:class:`~fdrio.datasets.constants.RadarGeometry`): a sensor fact
+    #: like the range resolution, which the de-skew undoes; 0: none known
+    doppler_beta: float = 0.0
 
     @property
     def n_azimuths(self) -> int:

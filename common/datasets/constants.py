@@ -20,6 +20,10 @@ class RadarGeometry:
     range_offset: float  # range of bin i is i * range_resolution + range_offset
     sweep_period: float  # seconds per revolution
     cart_resolution: float  # default m/px of the 640 px cartesian image
+    #: the FMCW radar's range shift per m/s of closing speed, seconds: a
+    #: reflector the sensor moves towards at v is measured doppler_beta * v
+    #: nearer than it is (0: none known)
+    doppler_beta: float = 0.0
 
     def bins_within(self, max_range: float | None) -> int:
         """Range bins to decode for a reader of ranges up to ``max_range`` m
@@ -44,15 +48,23 @@ NAVTECH_META_COLUMNS = 11
 #: (3360 ~ 200 m, 6848 ~ 300 m) are not confirmed by it; a reader that meets
 #: another width says so, naming the file and both sizes.
 BOREAS_RESOLUTION_SWITCH_UNIX = 1632182400
-BOREAS_OLD = RadarGeometry(400, 3360, 0.0596, -0.31, 0.25, 0.2384)
-BOREAS_NEW = RadarGeometry(400, 6848, 0.04381, -0.31, 0.25, 0.2384)
+#: Doppler: 0.049 s for the Navtech CIR304-H, as Burnett et al. measured it
+#: ("Do we need to compensate for motion distortion and Doppler effects in
+#: spinning radar navigation?", RA-L 2021) and as their open-source radar
+#: odometry uses it on every Boreas sequence, before and after the switch
+BOREAS_OLD = RadarGeometry(400, 3360, 0.0596, -0.31, 0.25, 0.2384, doppler_beta=0.049)
+BOREAS_NEW = RadarGeometry(400, 6848, 0.04381, -0.31, 0.25, 0.2384, doppler_beta=0.049)
 #: the devkit zeroes bins closer than this (metres)
 BOREAS_MIN_RANGE = 2.5
 BOREAS_IMU_HZ = 200.0
 
-MULRAN = RadarGeometry(400, 3360, 0.0595238, 0.0, 0.25, 0.2384)
+#: Doppler: the MulRan CIR204-H with the same 0.049 s, as the open-source
+#: MulRan port of that radar odometry takes it
+MULRAN = RadarGeometry(400, 3360, 0.0595238, 0.0, 0.25, 0.2384, doppler_beta=0.049)
 MULRAN_IMU_HZ = 100.0
 
+#: Doppler: no published figure for the CTS350-X, so none is undone (set
+#: ``radar.doppler_beta`` for a sensor whose figure you know)
 OXFORD = RadarGeometry(400, 3768, 0.0432, 0.0, 0.25, 0.2384)
 
 #: the radar frame (x forward, y right, z down) seen from the body frame

@@ -143,6 +143,7 @@ class MulranReader(SequenceReader):
             range_resolution=cls.geometry.range_resolution,
             range_offset=cls.geometry.range_offset,
             source=str(path),
+            doppler_beta=cls.geometry.doppler_beta,
         )
 
     def scan_time(self, path: Path) -> float:

@@ -87,6 +87,7 @@ def decode_navtech_scan(data: bytes, path: Path, geometry: RadarGeometry, datase
         range_resolution=geometry.range_resolution,
         range_offset=geometry.range_offset,
         source=str(path),
+        doppler_beta=geometry.doppler_beta,
     )
 
 

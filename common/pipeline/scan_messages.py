@@ -31,7 +31,7 @@ def decoded_scan_message(event: ScanEvent, scan: RadarScan, imu_before: int) -> 
     """The message of a decoded sweep."""
     return Scan(
         event.seq, scan.timestamp, event.time, imu_before, scan.power, scan.azimuths, scan.azimuth_times,
-        scan.range_resolution, scan.range_offset, scan.source or str(event.path),
+        scan.range_resolution, scan.range_offset, scan.source or str(event.path), doppler_beta=scan.doppler_beta,
     )
 
 
@@ -44,5 +44,5 @@ def radar_scan_of(message: Scan, max_range: float | None = None) -> RadarScan:
         return decode_scan(message.encoding, message.encoded, message.source, max_range)
     return RadarScan(
         message.t, message.azimuth_times, message.azimuths, message.power,
-        message.range_resolution, message.range_offset, message.source,
+        message.range_resolution, message.range_offset, message.source, message.doppler_beta,
     )

@@ -24,6 +24,19 @@ the trials, so neither the Fourier-Mellin step nor the coarse grid is needed;
 where the top lies outside them, the whole angle search runs around the
 gyro's turn (:meth:`~fdrio.radar.odometry.RadarFrontEnd.refine_angle`).
 
+Why twice (``radar.own_yaw_centrings``): the correlation's top is not a parabola, and a parabola through
+three trials centred off it places the vertex too near the centre trial. The
+centre is the gyro's turn, so part of the very bias this yaw must teach
+came back in it. Three more trials centred on the first vertex are nearly
+symmetric about the top: on four simulated drives
+(``benchmarks/own_yaw_error.py``, every pair) the mean error moved from
++0.32 to +0.17 and from +0.53 to +0.34e-3 rad/s under a +0.004 rad/s gyro
+bias, from -0.07 to +0.03 under -0.0025, and not on the fourth (-0.77,
+-0.78); a third parabola moved none by more than 0.03e-3 (README, "Presets").
+
+Doppler: both scans carry their sensor's Doppler constant, which the
+de-skew undoes with the motion (:mod:`fdrio.radar.motion`).
+
 It costs several times a gyro-turned pair, so the pipeline asks for it only
 where the filter can use it: before the first stop has taught the bias
 (``KalmanConfig.radar_yaw_until_stop``); and it is measured only on every
@@ -66,7 +79,7 @@ class DeskewedYaw:
     def __init__(self, front_end: RadarFrontEnd) -> None:
         self.front_end = front_end
         config = front_end.config
-        self._deskewer = Deskewer(config.image_size, front_end.resolution, config.turn_interpolation)
+        self._deskewer = Deskewer(config.image_size, front_end.resolution, config.turn_interpolation, config.doppler_beta)
 
     def _prepared(self, scan: RadarScan, velocity: Velocity) -> PreparedScan:
         image = self._deskewer(self.front_end.cartesian(scan), SweepTiming.of_scan(scan), velocity)
@@ -78,7 +91,11 @@ class DeskewedYaw:
         searched around ``around`` (rad). Raises ValueError for a sweep
         without usable timing (the error names the scan)."""
         first, second = self._prepared(earlier, velocity), self._prepared(later, velocity)
-        angle, _, inside = self.front_end.fine_angle(first, second, around, np.radians(TRIAL_SPACING_DEG))
+        spacing, angle = np.radians(TRIAL_SPACING_DEG), around
+        for _ in range(self.front_end.config.own_yaw_centrings):  # each around the last vertex: the module's "Why twice"
+            angle, _, inside = self.front_end.fine_angle(first, second, angle, spacing)
+            if not inside:
+                break
         if not inside:
             search = self.front_end.with_search_images
             angle, _ = self.front_end.refine_angle(search(first), search(second), around)

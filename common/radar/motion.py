@@ -19,6 +19,18 @@ the mid-sweep frame; the de-skewed image at ``p`` takes the raw image at
 instead of ``q``: the two differ by the azimuth change of the displacement
 (centimetres outside the near-range mask), not worth a second pass.
 
+Doppler: an FMCW radar reads a reflector it closes on at speed ``v`` as
+``beta * v`` nearer than it is (``RadarScan.doppler_beta``: 0.049 s for the
+Navtech sensors of Boreas and MulRan, 0.5 m at 10 m/s straight ahead, none
+abeam). Between two scans at one speed that warp is the same in both sensor
+frames, but the scene moved through it: on straight road it reads as a
+turn that depends on where the reflectors stand. The raw image holds ``q``
+at ``q - beta (v . u) u`` (``u`` the unit vector to ``q``), so the same
+remap undoes both. Measured on a simulated drive rendered with and without
+Doppler (``benchmarks/own_yaw_error.py --doppler-pairs``; README, "Presets
+and configuration"): left in, the de-skewed yaw read 3.3e-4 rad/s lower on
+the mean (+-1.0e-4); undone, the two renderings differ by 0.9e-4 (+-0.8e-4).
+
 The pixel time map depends only on the scan's azimuths and azimuth times, so
 it is cached for scans that share the previous one's (the simulator's and
 Navtech's nominal sweeps do).
@@ -52,6 +64,9 @@ class SweepTiming:
 
     azimuths: NDArray[np.float64]  # sensor angle, rad, clockwise from forward
     offsets: NDArray[np.float64]  # azimuth time - scan timestamp, seconds
+    #: the sensor's Doppler range shift per m/s of closing speed, s
+    #: (``RadarScan.doppler_beta``): the de-skew undoes it with the motion
+    doppler_beta: float = 0.0
 
     @staticmethod
     def of_scan(scan: RadarScan) -> "SweepTiming":
@@ -62,10 +77,10 @@ class SweepTiming:
             raise ValueError(f"{scan.source}: {azimuths.shape} azimuths but {times.shape} azimuth times")
         if not np.all(np.diff(times) >= 0):
             raise ValueError(f"{scan.source}: azimuth times go backwards")
-        return SweepTiming(azimuths, times - scan.timestamp)
+        return SweepTiming(azimuths, times - scan.timestamp, float(scan.doppler_beta))
 
     def key(self) -> bytes:
-        """Identity of the timing, for caching the pixel time map."""
+        """Identity of the azimuth times, for caching the pixel time map."""
         return self.azimuths.tobytes() + self.offsets.tobytes()
 
 
@@ -82,14 +97,16 @@ def pixel_time_offsets(timing: SweepTiming, angles: NDArray[np.float64]) -> NDAr
 
 def _source_maps(
     tau: NDArray[np.float32], x: NDArray[np.float32], y: NDArray[np.float32], vx: float, vy: float, wz: float,
-    resolution: float, centre: float, rows: NDArray[np.float32], cols: NDArray[np.float32],
+    doppler_beta: float, resolution: float, centre: float, rows: NDArray[np.float32], cols: NDArray[np.float32],
 ) -> None:
     """For every pixel ``p = (x, y)`` (FLU metres, seen at time ``tau``), the
     raw image's (row, column) it takes: ``q = R(-theta) (p - t)`` with
     ``(t, theta)`` the sensor pose after ``tau`` seconds at the constant body
     velocity ``(vx, vy, wz)``, the arc, not the chord (exact for a constant
-    velocity). One compiled pass over the image: numpy's array expressions
-    cost about 6 ms an image, this 3.5 (both on the 2-core EPYC)."""
+    velocity); then ``q`` moved towards the sensor by ``doppler_beta`` times
+    the speed at which the sensor closes on it, where the sensor put it. One
+    compiled pass over the image: numpy's array expressions cost about 6 ms
+    an image, this 3.5 (both on the 2-core EPYC)."""
     inverse_resolution = 1.0 / resolution
     inverse_rate = 1.0 / wz if abs(wz) >= 1e-9 else 0.0
     for i in range(tau.shape[0]):
@@ -103,8 +120,13 @@ def _source_maps(
                 a, b = s * inverse_rate, (1.0 - c) * inverse_rate  # sin(theta) / wz, (1 - cos(theta)) / wz
                 tx, ty = a * vx - b * vy, b * vx + a * vy
             px, py = x[i, j] - tx, y[i, j] - ty
-            rows[i, j] = centre - (c * px + s * py) * inverse_resolution
-            cols[i, j] = centre - (-s * px + c * py) * inverse_resolution
+            qx, qy = c * px + s * py, -s * px + c * py
+            squared = qx * qx + qy * qy
+            if doppler_beta != 0.0 and squared > 1e-6:
+                shrink = 1.0 - doppler_beta * (vx * qx + vy * qy) / squared  # measured range = range - beta * closing speed
+                qx, qy = qx * shrink, qy * shrink
+            rows[i, j] = centre - qx * inverse_resolution
+            cols[i, j] = centre - qy * inverse_resolution
 
 
 @functools.cache
@@ -112,18 +134,21 @@ def source_maps() -> Callable[..., None]:
     """:func:`_source_maps` compiled (:func:`fdrio.compiled.compile_cached`),
     at the first de-skew: a process that never de-skews does not pay numba's import."""
     one = np.zeros((1, 1), np.float32)
-    return compile_cached(_source_maps, "de-skew maps", one, one, one, 1.0, 0.0, 0.1, 0.1, 0.5, one.copy(), one.copy())
+    return compile_cached(_source_maps, "de-skew maps", one, one, one, 1.0, 0.0, 0.1, 0.049, 0.1, 0.5, one.copy(), one.copy())
 
 
 class Deskewer:
     """Re-renders cartesian images as seen from the mid-sweep pose."""
 
-    def __init__(self, size: int, resolution: float, interpolation: str = "linear") -> None:
+    def __init__(self, size: int, resolution: float, interpolation: str = "linear", doppler_beta: float | None = None) -> None:
+        """``doppler_beta`` (s): undo this Doppler constant instead of the
+        one each scan's timing carries (None: the scan's)."""
         if interpolation not in INTERPOLATION:
             raise ValueError(f"unknown interpolation {interpolation!r} (known: {', '.join(INTERPOLATION)})")
         self.size = size
         self._flags = INTERPOLATION[interpolation]
         self.resolution = resolution
+        self.doppler_beta = doppler_beta
         x, y_right = pixel_coordinates(size, resolution)
         self._x = x.astype(np.float32)
         self._y = (-y_right).astype(np.float32)  # FLU: y left
@@ -133,7 +158,7 @@ class Deskewer:
         #: the last source maps and what they were made for (timing, velocity):
         #: both scans of a pair are de-skewed at one velocity, and on a nominal
         #: sweep they share the timing, so the second reuses the first's maps
-        self._maps_key: tuple[bytes, tuple[float, float, float]] | None = None
+        self._maps_key: tuple[bytes, tuple[float, float, float], float] | None = None
         self._maps: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
 
     def _pixel_times(self, timing: SweepTiming) -> NDArray[np.float32]:
@@ -154,10 +179,11 @@ class Deskewer:
     def _maps_for(self, timing: SweepTiming, velocity: tuple[float, float, float]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The (rows, columns) each pixel takes from the raw image (see :func:`_source_maps`)."""
         tau = self._pixel_times(timing)
-        key = (self._tau_key or b"", velocity)
+        beta = float(timing.doppler_beta if self.doppler_beta is None else self.doppler_beta)
+        key = (self._tau_key or b"", velocity, beta)
         if self._maps_key != key or self._maps is None:
             rows = np.empty((self.size, self.size), np.float32)
             cols = np.empty((self.size, self.size), np.float32)
-            source_maps()(tau, self._x, self._y, *velocity, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
+            source_maps()(tau, self._x, self._y, *velocity, beta, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
             self._maps, self._maps_key = (rows, cols), key
         return self._maps

@@ -388,7 +388,7 @@ class RadarOdometry:
         self.config = config
         self.front_end = RadarFrontEnd(config, resolution)
         self._previous: PreparedScan | None = None
-        self._deskewer = Deskewer(config.image_size, resolution, config.turn_interpolation) if config.motion_compensation else None
+        self._deskewer = Deskewer(config.image_size, resolution, config.turn_interpolation, config.doppler_beta) if config.motion_compensation else None
 
     @property
     def previous(self) -> PreparedScan | None:

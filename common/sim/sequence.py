@@ -124,7 +124,7 @@ class Simulation:
         g = self.spec.geometry
         times = self.azimuth_times(index)
         power = render_scan(self.world, self.route, times, self.azimuths, g, self.config.render, _rng(self.config.seed, _STREAM_SCAN, index))
-        return RadarScan(float(times[g.n_azimuths // 2 - 1]), times, self.azimuths.copy(), power, g.range_resolution, g.range_offset, f"sim:{index}")
+        return RadarScan(float(times[g.n_azimuths // 2 - 1]), times, self.azimuths.copy(), power, g.range_resolution, g.range_offset, f"sim:{index}", g.doppler_beta)
 
     def scan_times(self) -> np.ndarray:
         """``RadarScan.timestamp`` of every scan (the middle azimuth's time)."""

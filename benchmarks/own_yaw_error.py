@@ -1,0 +1,139 @@
+"""How far the radar's own de-skewed yaw is off, and what the Doppler shift does to it.
+
+Usage:
+``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N]``
+``python benchmarks/own_yaw_error.py --doppler-pairs OUT [--seed S] [--seconds T]``
+``python benchmarks/own_yaw_error.py --cost SEQ``
+
+The first form runs the default preset on each drive with the radar's own
+yaw (:mod:`fdrio.radar.deskewed_yaw`) measured on every pair the filter
+wants it for (``radar.own_yaw_every = 1``; the straight-road rule kept) and
+prints its error against the ground truth: mean, its standard error, and
+median, in 1e-3 rad/s. ``--doppler-beta`` and ``--centrings`` set
+``radar.doppler_beta`` and ``radar.own_yaw_centrings``. Meant for drives that
+start moving (``fdrio simulate --initial-rest 0``): only they are measured.
+This is a diagnosis: it reads the ground truth, which no estimator does.
+
+The second form checks the Doppler step without the ground truth's turn:
+the simulator renders one moving-start drive twice into OUT, with its
+Doppler shift and without, and every moving pair's own yaw is compared
+between the two renderings, paired by time (same scene, same speckle
+draws): with the shift left in (``doppler_beta = 0``) and undone (the
+scans' own constant). README ("Presets and configuration") quotes both.
+
+``--cost``: what the measurement costs, in CPU time of ``fdrio run`` with
+one worker (so that nothing else shares the process clock): the default
+on the drive without the radar's own yaw, with one parabola and with two,
+twice each, alternating (the machine's speed drifts), and the extra CPU
+per measured pair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fdrio.config import FdrioConfig
+from fdrio.datasets.registry import open_sequence
+from fdrio.geometry import interpolate_poses, wrap_angle
+from fdrio.pipeline.offline import run_offline
+from fdrio.presets import DEFAULT_PRESET, apply_preset
+from fdrio.sim.config import RenderConfig, RouteConfig, SimConfig
+from fdrio.sim.sequence import simulate_sequence
+
+#: what the radar's own yaw was measured as on one drive: pair end time -> (pair start time, rad/s)
+OwnYaw = dict[float, tuple[float, float]]
+
+
+def own_yaw(path: str | Path, doppler_beta: float | None = None, centrings: int | None = None) -> OwnYaw:
+    """The radar's own yaw rate on every pair of ``path`` the default's filter wanted it for."""
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    radar = dataclasses.replace(config.radar, own_yaw_every=1, doppler_beta=doppler_beta)
+    config.radar = radar if centrings is None else dataclasses.replace(radar, own_yaw_centrings=centrings)
+    outputs = run_offline(open_sequence(path), config, progress=False).radar_outputs
+    return {round(m.t, 6): (m.t_prev, float(m.own_wz)) for _, m in outputs if m is not None and m.own_wz is not None}
+
+
+def error_against_truth(path: str, doppler_beta: float | None, centrings: int | None) -> str:
+    """One line: the own yaw's error against the ground truth's turn over each measured pair."""
+    measured = own_yaw(path, doppler_beta, centrings)
+    gt = open_sequence(path).ground_truth()
+    if gt is None:
+        raise SystemExit(f"{path}: needs ground truth")
+    if not measured:
+        return f"{path}: no pair measured (a drive that starts parked?)"
+    ends = np.array(sorted(measured))
+    starts = np.array([measured[t][0] for t in ends])
+    _, _, later = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, ends)
+    _, _, earlier = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, starts)
+    errors = np.array([measured[t][1] for t in ends]) - wrap_angle(later - earlier) / (ends - starts)
+    return f"{path}: " + summary(errors)
+
+
+def summary(errors: np.ndarray) -> str:
+    """Mean +- standard error and median of ``errors`` (rad/s), in 1e-3 rad/s."""
+    e = errors * 1e3
+    return f"{e.size} pairs: mean {e.mean():+.3f} +- {e.std() / np.sqrt(max(1, e.size)):.3f}, median {np.median(e):+.3f} (1e-3 rad/s)"
+
+
+def doppler_pairs(out: Path, seed: int, seconds: float) -> None:
+    """Render one moving-start drive with and without Doppler, print the paired differences."""
+    route = RouteConfig(initial_rest=0.0)
+    drives = {
+        beta: simulate_sequence(SimConfig(seed=seed, seconds=seconds, route_config=route, render=RenderConfig(doppler_beta=beta)), out / f"doppler-{beta:g}", "boreas")
+        for beta in (RenderConfig().doppler_beta, 0.0)
+    }
+    shifted, plain = drives[RenderConfig().doppler_beta], drives[0.0]
+    reference = own_yaw(plain, doppler_beta=0.0)
+    for label, beta in (("left in", 0.0), ("undone", None)):
+        measured = own_yaw(shifted, doppler_beta=beta)
+        common = sorted(set(measured) & set(reference))
+        print(f"seed {seed}, {seconds:g} s, Doppler {label}: own yaw minus the Doppler-free rendering's, "
+              + summary(np.array([measured[t][1] - reference[t][1] for t in common])))
+
+
+def cost(path: str) -> None:
+    """Print the CPU time of the default with no own yaw, one parabola and two, twice each."""
+    reader = open_sequence(path)
+    settings = {"no own yaw": ({}, {"radar_yaw_until_stop": False}), "one parabola": ({"own_yaw_centrings": 1}, {}), "two parabolas": ({}, {})}
+    for _ in range(2):
+        without = 0.0
+        for label, (radar, kalman) in settings.items():
+            config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+            config.radar, config.kalman = dataclasses.replace(config.radar, **radar), dataclasses.replace(config.kalman, **kalman)
+            started = time.process_time()
+            run = run_offline(reader, config, workers=1, progress=False)
+            seconds = time.process_time() - started
+            measured = sum(1 for _, m in run.radar_outputs if m is not None and m.own_wz is not None)
+            without = seconds if not measured else without
+            extra = f", {(seconds - without) / measured * 1e3:.1f} ms more a measured pair" if measured else ""
+            print(f"{path}: {label}: {seconds:.2f} s CPU, {seconds / run.n_scans * 1e3:.1f} ms a scan, {measured} pairs measured{extra}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sequences", nargs="*")
+    parser.add_argument("--doppler-beta", type=float, default=None, help="radar.doppler_beta (default: the scans' own)")
+    parser.add_argument("--centrings", type=int, default=None, help="radar.own_yaw_centrings (default: the preset's)")
+    parser.add_argument("--doppler-pairs", type=Path, metavar="OUT", help="simulate one drive with and without Doppler into OUT and compare")
+    parser.add_argument("--seed", type=int, default=17)
+    parser.add_argument("--seconds", type=float, default=80.0)
+    parser.add_argument("--cost", action="store_true", help="time the measurement on the drives instead")
+    args = parser.parse_args()
+    if not args.sequences and not args.doppler_pairs:
+        parser.error("give drives, or --doppler-pairs OUT")
+    if args.doppler_pairs:
+        doppler_pairs(args.doppler_pairs, args.seed, args.seconds)
+    for path in args.sequences:
+        if args.cost:
+            cost(path)
+        else:
+            print(error_against_truth(path, args.doppler_beta, args.centrings), flush=True)
+
+
+if __name__ == "__main__":
+    main()
