@@ -3,7 +3,10 @@
 Usage: ``python benchmarks/filter_sweep.py NAME V[,V...] SEQ [SEQ ...]``
 
 NAME is a float or a true/false field of ``[kalman]`` (``gyro_bias_noise``,
-``stationary_rate_noise``, ``stationary_hold_at_start``, ...). The default preset's registrations run once
+``stationary_rate_noise``, ``stationary_hold_at_start``, ...), or one float
+of a tuple field (``radar_noise[2]``: the yaw-rate noise, which on drives
+with an IMU only the radar's own yaw before the first stop is fused at).
+The default preset's registrations run once
 per drive; only the filter runs again for each value
 (:func:`fdrio.pipeline.offline.refuse`), so a sweep costs seconds per value.
 Printed: the KITTI drift of each value on each drive beside the gyro + radar
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 
 import numpy as np
 
@@ -29,13 +33,32 @@ from fdrio.presets import DEFAULT_PRESET, apply_preset
 BASELINE = "baseline"
 
 
+def _field_and_index(name: str) -> tuple[str, int | None]:
+    """``"radar_noise[2]"`` -> ("radar_noise", 2); a plain name -> (name, None)."""
+    match = re.fullmatch(r"(\w+)\[(\d+)\]", name)
+    return (match.group(1), int(match.group(2))) if match else (name, None)
+
+
 def setting_type(name: str) -> type:
     """float or bool: the type of the default preset's ``kalman.<name>``
     (SystemExit for any other setting)."""
-    value = getattr(apply_preset(FdrioConfig(), DEFAULT_PRESET).kalman, name, None)
+    field, index = _field_and_index(name)
+    value = getattr(apply_preset(FdrioConfig(), DEFAULT_PRESET).kalman, field, None)
+    if index is not None:
+        value = value[index] if isinstance(value, tuple) and index < len(value) else None
     if isinstance(value, (bool, float)):
         return type(value)
     raise SystemExit(f"kalman.{name} is not a float or true/false setting of the default preset")
+
+
+def with_setting(config: FdrioConfig, name: str, value: float | bool) -> FdrioConfig:
+    """``config`` with ``kalman.<name>`` (or the tuple element it names) at ``value``."""
+    field, index = _field_and_index(name)
+    if index is not None:
+        items = list(getattr(config.kalman, field))
+        items[index] = value
+        value = tuple(items)
+    return dataclasses.replace(config, kalman=dataclasses.replace(config.kalman, **{field: value}))
 
 
 def parse_values(text: str, kind: type) -> list[float | bool]:
@@ -65,8 +88,7 @@ def sweep(path: str, name: str, values: list[float | bool]) -> dict[str, tuple[f
     outputs = run_offline(reader, config, progress=False).radar_outputs
     drift = {}
     for value in values:
-        variant = dataclasses.replace(config, kalman=dataclasses.replace(config.kalman, **{name: value}))
-        metrics = evaluate_trajectory(gt, refuse(reader, variant, outputs).trajectory(), step=step)
+        metrics = evaluate_trajectory(gt, refuse(reader, with_setting(config, name, value), outputs).trajectory(), step=step)
         drift[label(value)] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
     metrics = evaluate_trajectory(gt, run_gyro_radar(reader).poses, step=step)
     drift[BASELINE] = (metrics.translation_error_percent, metrics.rotation_error_deg_per_100m)
@@ -75,7 +97,7 @@ def sweep(path: str, name: str, values: list[float | bool]) -> dict[str, tuple[f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("name", help="a float or true/false field of [kalman]")
+    parser.add_argument("name", help="a float or true/false field of [kalman], or FIELD[i] of a tuple field")
     parser.add_argument("values", help="comma-separated values")
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args()

@@ -45,3 +45,14 @@ def test_a_name_that_is_no_float_or_true_false_setting_or_a_wrong_value_is_refus
     with pytest.raises(SystemExit, match="must be true or false"):
         filter_sweep.parse_values("true,yes", bool)
     assert filter_sweep.parse_values("false,True", bool) == [False, True]
+
+
+def test_one_element_of_a_tuple_setting_can_be_swept(filter_sweep) -> None:
+    assert filter_sweep.setting_type("radar_noise[2]") is float
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    swept = filter_sweep.with_setting(config, "radar_noise[2]", 0.01)
+    assert swept.kalman.radar_noise == (*config.kalman.radar_noise[:2], 0.01) and swept.radar == config.radar
+    assert filter_sweep.with_setting(config, "gyro_bias_noise", 2e-8).kalman.gyro_bias_noise == 2e-8
+    for wrong in ("radar_noise[3]", "integration[0]", "radar_noise[x]"):
+        with pytest.raises(SystemExit, match="is not a float or true/false setting"):
+            filter_sweep.setting_type(wrong)
