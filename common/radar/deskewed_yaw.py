@@ -91,7 +91,7 @@ class DeskewedYaw:
         searched around ``around`` (rad). Raises ValueError for a sweep
         without usable timing (the error names the scan)."""
         first, second = self._prepared(earlier, velocity), self._prepared(later, velocity)
-        spacing, angle = np.radians(TRIAL_SPACING_DEG), around
+        spacing, angle, inside = np.radians(TRIAL_SPACING_DEG), around, True
         for _ in range(self.front_end.config.own_yaw_centrings):  # each around the last vertex: the module's "Why twice"
             angle, _, inside = self.front_end.fine_angle(first, second, angle, spacing)
             if not inside:
