@@ -209,9 +209,12 @@ def _with_own_yaw(
     (:func:`fdrio.pipeline.registration.own_yaw_useful`), that the workers
     did not measure the radar's own yaw on get it beside them, in place in
     ``radar_outputs``; True when there were any (the caller then fuses the
-    drive again). Why the workers may have missed some: they run ahead of
-    the filter, so only the filter knows where the bias was learned, and
-    the horizon closes when it does (see :class:`OwnYawHorizon`)."""
+    drive again). Why the workers may have missed some: they close the
+    horizon at a drive's still first pair by their own rule, taking it for
+    a parked start that teaches the bias before the car moves; a filter
+    that learns nothing there (``stationary_hold_at_start`` off and a
+    standstill shorter than ``stationary_hold_after_s``) still wants the
+    radar's yaw, and only it knows (see :class:`OwnYawHorizon`)."""
     index_at = {t: i for i, (t, _) in enumerate(radar_outputs)}  # a pair's t_prev is its partner's time
     jobs = [
         (i, paths[index_at[m.t_prev]], paths[i], m)

@@ -250,7 +250,8 @@ def measure_own_yaw(
     """``fdrio run``'s second pass over a drive that started moving: the
     radar's own de-skewed yaw beside each job's gyro-turned measurement, for
     the pairs before the first stop that the registration's workers did not
-    measure (they ran ahead of the fusion, past a horizon not yet closed),
+    measure (they closed the horizon at a still first pair whose standstill
+    taught the filter nothing: see :mod:`fdrio.pipeline.offline`),
     in ``workers`` processes (1: this one), a chunk of results at a time, in
     order (for a progress bar). Why from the first pass's measurements: the
     pair's translation and turn are already known, so only its two scans are
