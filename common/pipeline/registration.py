@@ -56,6 +56,10 @@ MAX_LOOKBACK = 4
 #: few numbers per scan, so the bound is for a caller that stops early)
 AHEAD_RUNS_PER_WORKER = 16
 
+#: the longest a worker waits for the drive's first pair (:class:`OwnYawHorizon`),
+#: seconds: that worker decodes and registers two scans first, tens of ms
+FIRST_PAIR_WAIT_S = 5.0
+
 #: pairs per task of the own-yaw pass (each decodes its two scans)
 OWN_YAW_CHUNK = 8
 
@@ -80,10 +84,18 @@ def own_yaw_useful(config: FdrioConfig, measurement: RadarMeasurement, index: in
 class OwnYawHorizon:
     """The time after which the workers stop measuring the radar's own yaw
     while they register: shared memory, made before the workers fork, so
-    the fusion in the main process can close it while they run."""
+    the fusion in the main process can close it while they run.
+
+    Whether the drive's first pair stands still is known only to the worker
+    that registers it, and the others start at the same time on later runs:
+    they wait for that verdict (:meth:`wait_for_the_first_pair`) before
+    their first measurement, or a parked drive's other workers could measure
+    pairs it never wanted, as fast as that worker is slow."""
 
     def __init__(self) -> None:
-        self._until = multiprocessing.get_context("fork").RawValue("d", math.inf)
+        context = multiprocessing.get_context("fork")
+        self._until = context.RawValue("d", math.inf)
+        self._first_pair_seen = context.RawValue("b", 0)
 
     @property
     def until(self) -> float:
@@ -94,6 +106,18 @@ class OwnYawHorizon:
         """No pair after ``t`` needs it (it only ever moves earlier)."""
         if t < self._until.value:
             self._until.value = t
+
+    def first_pair_seen(self) -> None:
+        """The worker of the drive's first run has seen its first pair (and
+        closed the horizon there if it stood still), or ended its run with none."""
+        self._first_pair_seen.value = 1
+
+    def wait_for_the_first_pair(self, timeout: float = FIRST_PAIR_WAIT_S) -> None:
+        """Until :meth:`first_pair_seen`, at most ``timeout`` seconds (a
+        first run that is slow to decode must not stall the others for long)."""
+        deadline = time.monotonic() + timeout
+        while not self._first_pair_seen.value and time.monotonic() < deadline:
+            time.sleep(0.001)
 
 
 @dataclass(frozen=True)
@@ -125,6 +149,8 @@ class _Worker:
         self.gyro = gyro
         #: with one, pairs up to it also measure the radar's own yaw
         self.horizon = horizon
+        #: this process knows the verdict on the drive's first pair (see :class:`OwnYawHorizon`)
+        self._first_pair_known = False
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
 
@@ -190,6 +216,8 @@ class _Worker:
             kept = (earlier, later) if index == keep else None
             outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
             partner = HeldScan(index, scan, later)
+        if self.horizon is not None and not lookback:
+            self.horizon.first_pair_seen()  # the drive's first run, even one with no pair
         return outcomes
 
     def _with_own_yaw(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int, first: bool) -> RadarMeasurement:
@@ -198,9 +226,17 @@ class _Worker:
         standing still, closes the horizon (a parked start learns its bias
         before it moves: see the module's docstring)."""
         assert self.horizon is not None
-        if first and measurement.accepted and math.hypot(measurement.vx, measurement.vy) < self.config.kalman.stationary_speed:
-            self.horizon.close_at(measurement.t_prev)
-        if measurement.t > self.horizon.until or not own_yaw_useful(self.config, measurement, index):
+        if first:
+            if measurement.accepted and math.hypot(measurement.vx, measurement.vy) < self.config.kalman.stationary_speed:
+                self.horizon.close_at(measurement.t_prev)
+            self.horizon.first_pair_seen()
+            self._first_pair_known = True
+        if not own_yaw_useful(self.config, measurement, index):
+            return measurement
+        if not self._first_pair_known:
+            self.horizon.wait_for_the_first_pair()
+            self._first_pair_known = True
+        if measurement.t > self.horizon.until:
             return measurement
         return self._own_yaw_measured(measurement, earlier, later, index)
 
