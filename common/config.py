@@ -147,7 +147,9 @@ class RadarConfig:
     #: parabola through trials centred off the correlation's top leans its
     #: vertex towards the centre trial, so one alone gave back part of the
     #: gyro bias the measurement must teach; a third moved nothing more
-    #: (README, "Presets"). Each costs three full-size trials
+    #: (README, "Presets"). All but the last run their three trials on the
+    #: half-size search images (``rotation_search_downsample``): they only
+    #: have to land near the top, at a quarter of a full-size one's cost
     own_yaw_centrings: int = 2
 
 

@@ -224,8 +224,9 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     turns = [own.turn(earlier, later, VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01)]
     assert max(abs(np.degrees(t - true_turn)) for t in turns) < max(0.03, 2.0 * undistorted)
     for pair in ((earlier, later), (render(1.0), render(1.0 + PERIOD))):
-        # re-centred on its first vertex, the search ends where it would have
-        # from the true turn (measured: 0.0001 and 0.0008 degrees apart;
+        # re-centred on its first (half-size) vertex, the search ends where
+        # it would have from the true turn (measured: 0.0005 and 0.0010
+        # degrees apart, 0.0001 and 0.0008 with both parabolas at full size;
         # one parabola alone, 0.002 and 0.007: the start leaked into it)
         starts = [own.turn(*pair, VELOCITY, true_turn + bias * PERIOD) for bias in (0.0, 0.004, -0.01, 0.01)]
         assert np.ptp(np.degrees(starts)) < 0.0015

@@ -116,6 +116,31 @@ def test_full_size_angle_search_agrees_with_the_downsampled_one(scans):
     assert RadarFrontEnd(refined_radar_config(), RES).prepare(scans[0]).search_image.shape == (SIZE // 2, SIZE // 2)
 
 
+def test_the_angle_alone_at_half_size_starts_a_full_size_parabola_where_the_turn_is(refined, scans):
+    """fine_vertex (the radar's own de-skewed yaw: the angle, no peak) on a
+    synthetic 0.4 degree turn searched from 0.3: three trials on the
+    half-size search images land near the turn, and a full-size parabola
+    started there lands on it as fine_angle's does; the later image needs
+    no spectrum of its own, and a spectrum-less scan used as the earlier one
+    is an error that names it."""
+    motion = (2.3, 0.1, np.radians(0.4))
+    earlier = refined.with_search_images(refined.prepare_image(render_moved(scans[2], 0.0, 0.0, 0.0), 0.0, 0.0, rotation=False))
+    later = refined.with_search_images(
+        refined.prepare_image(render_moved(scans[2], *motion), 0.25, 0.25, "later.png", rotation=False, spectrum=False)
+    )
+    assert later.spectrum is None and later.search_image is not None
+    spacing = np.radians(0.25)
+    coarse, inside = refined.fine_vertex(earlier, later, np.radians(0.3), spacing, downsampled=True)
+    assert inside and abs(np.degrees(coarse) - 0.4) < 0.035  # measured 0.025
+    angle, inside = refined.fine_vertex(earlier, later, coarse, spacing)  # measured 0.023 off
+    assert inside and abs(np.degrees(angle) - 0.4) < YAW_TOLERANCE_DEG
+    assert angle == pytest.approx(refined.fine_angle(earlier, later, coarse, spacing)[0], abs=1e-12)
+    with pytest.raises(ValueError, match="later.png.*without its spectrum"):
+        refined.fine_vertex(later, earlier, coarse, spacing)
+    with pytest.raises(ValueError, match="rotation signature"):
+        refined.prepare_image(later.image, 0.25, 0.25, spectrum=False)
+
+
 def test_paper_configuration_uses_the_papers_2d_rotation_correlation(paper):
     """The paper phase-correlates the 2-D polar images; the refined preset
     keeps its 1-D correlation over summed radii."""

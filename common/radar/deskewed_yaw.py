@@ -16,9 +16,9 @@ How: both scans are rendered unturned straight from their sweeps,
 de-skewed at one velocity (the gyro-turned registration's translation and
 the gyro's turn over the pair: see :class:`~fdrio.radar.odometry.RadarOdometry`
 for why both at the same one), and the angle whose turned-back later image
-correlates best is found around the gyro's turn: three full-size trials
+correlates best is found around the gyro's turn: three trials
 :data:`TRIAL_SPACING_DEG` apart and their parabola
-(:meth:`~fdrio.radar.odometry.RadarFrontEnd.fine_angle`). The gyro's turn is
+(:meth:`~fdrio.radar.odometry.RadarFrontEnd.fine_vertex`). The gyro's turn is
 off by its bias times a quarter second (0.06 degrees for 0.004 rad/s), inside
 the trials, so neither the Fourier-Mellin step nor the coarse grid is needed;
 where the top lies outside them, the whole angle search runs around the
@@ -33,6 +33,11 @@ symmetric about the top: on four simulated drives
 +0.32 to +0.17 and from +0.53 to +0.34e-3 rad/s under a +0.004 rad/s gyro
 bias, from -0.07 to +0.03 under -0.0025, and not on the fourth (-0.77,
 -0.78); a third parabola moved none by more than 0.03e-3 (README, "Presets").
+Only the last parabola needs the full-size images: the first only has to
+land near the top, so its trials run on the half-size search images
+(``radar.rotation_search_downsample``) at a quarter of the cost, and the
+full-size one centred there ends within a thousandth of a degree of where
+it would from the true turn (``tests/test_radar_motion.py``).
 
 Doppler: both scans carry their sensor's Doppler constant, which the
 de-skew undoes with the motion (:mod:`fdrio.radar.motion`).
@@ -81,24 +86,29 @@ class DeskewedYaw:
         config = front_end.config
         self._deskewer = Deskewer(config.image_size, front_end.resolution, config.turn_interpolation, config.doppler_beta)
 
-    def _prepared(self, scan: RadarScan, velocity: Velocity) -> PreparedScan:
+    def _prepared(self, scan: RadarScan, velocity: Velocity, spectrum: bool) -> PreparedScan:
+        """``scan`` de-skewed at ``velocity``, with its half-size search images;
+        ``spectrum`` False for the later scan, which is only correlated turned."""
         image = self._deskewer(self.front_end.cartesian(scan), SweepTiming.of_scan(scan), velocity)
-        return self.front_end.prepare_image(image, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, rotation=False)
+        prepared = self.front_end.prepare_image(
+            image, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, rotation=False, spectrum=spectrum
+        )
+        return self.front_end.with_search_images(prepared)
 
     def turn(self, earlier: RadarScan, later: RadarScan, velocity: Velocity, around: float) -> float:
         """The turn (rad, counter-clockwise) from ``earlier`` to ``later``,
         both de-skewed at the body ``velocity`` (vx, vy m/s, wz rad/s),
         searched around ``around`` (rad). Raises ValueError for a sweep
         without usable timing (the error names the scan)."""
-        first, second = self._prepared(earlier, velocity), self._prepared(later, velocity)
+        first, second = self._prepared(earlier, velocity, spectrum=True), self._prepared(later, velocity, spectrum=False)
         spacing, angle, inside = np.radians(TRIAL_SPACING_DEG), around, True
-        for _ in range(self.front_end.config.own_yaw_centrings):  # each around the last vertex: the module's "Why twice"
-            angle, _, inside = self.front_end.fine_angle(first, second, angle, spacing)
+        centrings = self.front_end.config.own_yaw_centrings
+        for k in range(centrings):  # each around the last vertex, all but the last at half size: the module's "Why twice"
+            angle, inside = self.front_end.fine_vertex(first, second, angle, spacing, downsampled=k < centrings - 1)
             if not inside:
                 break
         if not inside:
-            search = self.front_end.with_search_images
-            angle, _ = self.front_end.refine_angle(search(first), search(second), around)
+            angle, _ = self.front_end.refine_angle(first, second, around)
         return float(angle)
 
     def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:

@@ -44,7 +44,9 @@ class PreparedScan:
     end_time: float  # time of the last azimuth: when the sweep is complete
     source: str
     image: NDArray[np.float32]  # cartesian power image (no window)
-    spectrum: NDArray[np.complex64]  # rfft2 of the windowed image
+    #: rfft2 of the windowed image; None for an image that is only ever
+    #: turned before it is correlated (:meth:`RadarFrontEnd.prepare_image`)
+    spectrum: NDArray[np.complex64] | None
     #: rotation signature (see RotationEstimator); None when the scan was
     #: prepared for gyro-prior pairs only (made on demand if a pair needs it)
     signature: NDArray[np.complex64] | None
@@ -57,6 +59,12 @@ class PreparedScan:
     #: how far (rad) the image is turned counter-clockwise on screen from the
     #: scan as the sensor saw it (see :meth:`RadarFrontEnd.prepare`)
     heading: float = 0.0
+
+    def windowed_spectrum(self) -> NDArray[np.complex64]:
+        """:attr:`spectrum`; a ValueError naming the scan where it was prepared without one."""
+        if self.spectrum is None:
+            raise ValueError(f"{self.source}: prepared without its spectrum, as the later image of a pair only")
+        return self.spectrum
 
 
 @dataclass(frozen=True)
@@ -101,6 +109,16 @@ class RadarMeasurement:
         """Whether ``wz`` is the radar's own measurement (False: it is the
         gyro's turn, which the filter must not count twice)."""
         return self.registration.rotation_source == "radar"
+
+
+def three_trial_vertex(left: float, middle: float, right: float) -> tuple[float, bool]:
+    """The vertex of the parabola through three equally spaced trials'
+    heights, in trial steps from the middle one, and whether it lies inside
+    them (False: the best trial's offset instead; the top is farther out)."""
+    if left - 2.0 * middle + right < 0.0:
+        offset = parabola_vertex(left, middle, right, limit=1.0)
+        return offset, abs(offset) < 1.0
+    return float(np.argmax([left, middle, right]) - 1), False
 
 
 def refined_radar_config(base: RadarConfig | None = None) -> RadarConfig:
@@ -209,13 +227,20 @@ class RadarFrontEnd:
         timing: SweepTiming | None = None,
         rotation: bool = True,
         heading: float = 0.0,
+        spectrum: bool = True,
     ) -> PreparedScan:
         """As :meth:`prepare` for a ready cartesian image (synthetic tests,
-        plots, de-skewed images), turned by ``heading`` already."""
+        plots, de-skewed images), turned by ``heading`` already.
+        ``spectrum`` False (only with ``rotation`` False): no spectrum, for
+        the later image of a pair that is only ever correlated turned
+        (:meth:`fine_vertex`): its own would go unused."""
         if image.shape != (self.config.image_size, self.config.image_size):
             raise ValueError(f"{source}: image of shape {image.shape}, expected {self.config.image_size} square")
+        if rotation and not spectrum:
+            raise ValueError("the rotation signature is made from the spectrum")
         image = np.ascontiguousarray(image, dtype=np.float32)
-        prepared = PreparedScan(timestamp, end_time, source, image, self._translation.spectrum(image), None, timing=timing, heading=heading)
+        windowed = self._translation.spectrum(image) if spectrum else None
+        prepared = PreparedScan(timestamp, end_time, source, image, windowed, None, timing=timing, heading=heading)
         return self._with_rotation_parts(prepared) if rotation else prepared
 
     def _with_rotation_parts(self, prepared: PreparedScan) -> PreparedScan:
@@ -223,7 +248,7 @@ class RadarFrontEnd:
         images (when configured) that the radar's rotation step needs."""
         if prepared.signature is not None:
             return prepared
-        return dataclasses.replace(self.with_search_images(prepared), signature=self._rotation.signature(prepared.spectrum))
+        return dataclasses.replace(self.with_search_images(prepared), signature=self._rotation.signature(prepared.windowed_spectrum()))
 
     def with_search_images(self, prepared: PreparedScan) -> PreparedScan:
         """``prepared`` with the downsampled image and spectrum of the angle
@@ -236,10 +261,10 @@ class RadarFrontEnd:
         return dataclasses.replace(prepared, search_image=small, search_spectrum=self._search.spectrum(small))
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
-        if abs(angle) < TURN_TOLERANCE:  # rendered at the headings the pair needs: its spectrum is ready
-            return self._translation.correlate_spectra(earlier.spectrum, later.spectrum, refinement=refinement)
+        if abs(angle) < TURN_TOLERANCE and later.spectrum is not None:  # rendered at the headings the pair needs: its spectrum is ready
+            return self._translation.correlate_spectra(earlier.windowed_spectrum(), later.spectrum, refinement=refinement)
         turned = turn_image(later.image, angle, self.config.turn_interpolation)
-        return self._translation.correlate(earlier.spectrum, turned, refinement=refinement)
+        return self._translation.correlate(earlier.windowed_spectrum(), turned, refinement=refinement)
 
     def _search_height(self, earlier: PreparedScan, later: PreparedScan, angle: float) -> float:
         """The translation peak height with the later image turned back by
@@ -284,20 +309,29 @@ class RadarFrontEnd:
         top is farther out). See :meth:`refine_angle` for the peak."""
         refinement = self.config.peak_refinement
         trials = [self._full_trial(earlier, later, centre + o, refinement) for o in (-fine, 0.0, fine)]
-        left, middle, right = (t.height for t in trials)
-        inside = left - 2.0 * middle + right < 0.0
-        if inside:
-            offset = parabola_vertex(left, middle, right, limit=1.0)
-            inside = abs(offset) < 1.0
-        else:
-            offset = float(np.argmax([left, middle, right]) - 1)  # no peak inside: the best trial
+        offset, inside = three_trial_vertex(*(t.height for t in trials))
         angle = centre + fine * offset
         shifts = np.array([t.shift for t in trials])
         if np.ptp(shifts, axis=0).max() > 1.0:
             return angle, self._full_trial(earlier, later, angle, refinement), inside
         weights = np.array([offset * (offset - 1.0) / 2.0, 1.0 - offset * offset, offset * (offset + 1.0) / 2.0])
-        height = float(weights @ [left, middle, right])
+        height = float(weights @ [t.height for t in trials])
         return angle, Peak(tuple(float(v) for v in weights @ shifts), height), inside
+
+    def fine_vertex(self, earlier: PreparedScan, later: PreparedScan, centre: float, fine: float, downsampled: bool = False) -> tuple[float, bool]:
+        """The angle of :meth:`fine_angle` and whether it lies inside the
+        trials, without the peak there (a caller that wants only the angle
+        saves the fresh correlation :meth:`fine_angle` makes when the three
+        peaks disagree). ``downsampled``: the trials run on the search images
+        (:meth:`with_search_images`; the full ones when none are configured),
+        a quarter of the cost, for a start that a full-size parabola then
+        refines. ``later`` needs no spectrum (:meth:`prepare_image`)."""
+        if downsampled:
+            heights = [self._search_height(earlier, later, centre + o) for o in (-fine, 0.0, fine)]
+        else:
+            heights = [self._full_trial(earlier, later, centre + o).height for o in (-fine, 0.0, fine)]
+        offset, inside = three_trial_vertex(*heights)
+        return centre + fine * offset, inside
 
     def _rotation_and_peak(self, earlier: PreparedScan, later: PreparedScan) -> tuple[float, float, Peak | None]:
         """(angle, Fourier-Mellin peak height, the translation peak at the angle
