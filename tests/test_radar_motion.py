@@ -145,6 +145,21 @@ def test_a_pixel_takes_the_point_seen_from_the_pose_on_the_arc():
     np.testing.assert_allclose(_maps(tau, point, (3.0, -1.0, 0.0)), [point[0] - 3.0 * tau, point[1] + 1.0 * tau], atol=1e-5)
 
 
+@pytest.mark.parametrize("wz", [0.01, 0.39, 0.41, 3.0])
+def test_the_series_and_the_exact_pose_agree_either_side_of_where_the_maps_switch(wz: float) -> None:
+    """The maps take the pose's sines and cosines from their series below
+    SERIES_TURN over the sweep's half (0.4 rad/s for a quarter-second
+    sweep), from math.cos and math.sin above: both give the arc's pose."""
+    tau = np.linspace(-0.125, 0.125, 9, dtype=np.float32)[None, :]
+    point, (vx, vy) = (30.0, -45.0), (14.0, 0.6)
+    theta = tau.astype(np.float64) * wz
+    tx = (np.sin(theta) * vx - (1.0 - np.cos(theta)) * vy) / wz
+    ty = ((1.0 - np.cos(theta)) * vx + np.sin(theta) * vy) / wz
+    expected_x = np.cos(theta) * (point[0] - tx) + np.sin(theta) * (point[1] - ty)
+    expected_y = -np.sin(theta) * (point[0] - tx) + np.cos(theta) * (point[1] - ty)
+    np.testing.assert_allclose(_maps(tau, point, (vx, vy, wz)), [expected_x, expected_y], atol=2e-5)
+
+
 def test_a_pixel_takes_the_point_where_the_doppler_shift_put_it():
     """With a Doppler constant the source is that point moved towards the
     sensor by beta times the speed the sensor closes on it: ``q - beta (v . u) u``."""
