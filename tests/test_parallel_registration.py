@@ -14,7 +14,7 @@ from fdrio.config import FdrioConfig
 from fdrio.datasets.registry import open_sequence
 from fdrio.pipeline import run_offline
 from fdrio.pipeline.offline import cart_resolution
-from fdrio.pipeline.registration import RUN_LENGTH, register_sequence
+from fdrio.pipeline.registration import RUN_LENGTH, OwnYawHorizon, register_sequence
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 
 
@@ -98,3 +98,17 @@ def test_a_drive_that_starts_parked_closes_the_own_yaw_horizon_at_its_first_pair
     assert np.hypot(measured[0].vx, measured[0].vy) < config.kalman.stationary_speed
     assert horizon.until == measured[0].t_prev
     assert all(m.own_wz is None for m in measured) and len(measured) > 2 * RUN_LENGTH
+
+
+def test_the_horizon_tells_the_other_workers_when_the_first_pair_is_seen() -> None:
+    """A worker that would measure before the drive's first pair is judged
+    waits for the verdict, which another process gives through shared
+    memory; it waits only so long for a verdict that does not come."""
+    horizon = OwnYawHorizon()
+    assert not horizon.wait_for_the_first_pair(timeout=0.01)
+    context = multiprocessing.get_context("fork")
+    first_run = context.Process(target=lambda: (horizon.close_at(3.0), horizon.first_pair_seen()))
+    first_run.start()
+    assert horizon.wait_for_the_first_pair(timeout=30.0)
+    first_run.join()
+    assert horizon.until == 3.0

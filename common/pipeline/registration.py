@@ -112,12 +112,14 @@ class OwnYawHorizon:
         closed the horizon there if it stood still), or ended its run with none."""
         self._first_pair_seen.value = 1
 
-    def wait_for_the_first_pair(self, timeout: float = FIRST_PAIR_WAIT_S) -> None:
+    def wait_for_the_first_pair(self, timeout: float = FIRST_PAIR_WAIT_S) -> bool:
         """Until :meth:`first_pair_seen`, at most ``timeout`` seconds (a
-        first run that is slow to decode must not stall the others for long)."""
+        first run that is slow to decode must not stall the others for
+        long); whether it was seen."""
         deadline = time.monotonic() + timeout
         while not self._first_pair_seen.value and time.monotonic() < deadline:
             time.sleep(0.001)
+        return bool(self._first_pair_seen.value)
 
 
 @dataclass(frozen=True)
