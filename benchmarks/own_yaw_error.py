@@ -1,7 +1,7 @@
 """How far the radar's own de-skewed yaw is off, and what the Doppler shift does to it.
 
 Usage:
-``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N]``
+``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N] [--by-acceleration]``
 ``python benchmarks/own_yaw_error.py --doppler-pairs OUT [--seed S] [--seconds T]``
 ``python benchmarks/own_yaw_error.py --cost SEQ``
 
@@ -10,7 +10,9 @@ yaw (:mod:`fdrio.radar.deskewed_yaw`) measured on every pair the filter
 wants it for (``radar.own_yaw_every = 1``; the straight-road rule kept) and
 prints its error against the ground truth: mean, its standard error, and
 median, in 1e-3 rad/s. ``--doppler-beta`` and ``--centrings`` set
-``radar.doppler_beta`` and ``radar.own_yaw_centrings``. Meant for drives that
+``radar.doppler_beta`` and ``radar.own_yaw_centrings``; ``--by-acceleration``
+adds the error over the pairs where the ground truth slows down, speeds
+up (by over 0.5 m/s^2) and neither. Meant for drives that
 start moving (``fdrio simulate --initial-rest 0``): only they are measured.
 This is a diagnosis: it reads the ground truth, which no estimator does.
 
@@ -38,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from fdrio.config import FdrioConfig
+from fdrio.datasets.base import PoseSeries
 from fdrio.datasets.registry import open_sequence
 from fdrio.geometry import interpolate_poses, wrap_angle
 from fdrio.pipeline.offline import run_offline
@@ -58,8 +61,16 @@ def own_yaw(path: str | Path, doppler_beta: float | None = None, centrings: int 
     return {round(m.t, 6): (m.t_prev, float(m.own_wz)) for _, m in outputs if m is not None and m.own_wz is not None}
 
 
-def error_against_truth(path: str, doppler_beta: float | None, centrings: int | None) -> str:
-    """One line: the own yaw's error against the ground truth's turn over each measured pair."""
+#: ground-truth acceleration bins of ``--by-acceleration``, m/s^2
+ACCELERATION_BINS = (("slowing down", -np.inf, -0.5), ("between", -0.5, 0.5), ("speeding up", 0.5, np.inf))
+
+
+def error_against_truth(path: str, doppler_beta: float | None, centrings: int | None, by_acceleration: bool = False) -> str:
+    """The own yaw's error against the ground truth's turn over each
+    measured pair: one line, and with ``by_acceleration`` one more per
+    :data:`ACCELERATION_BINS` bin of the ground truth's acceleration over
+    the pair (both scans are de-skewed at the pair's mean velocity, so a
+    car that speeds up swept them at others)."""
     measured = own_yaw(path, doppler_beta, centrings)
     gt = open_sequence(path).ground_truth()
     if gt is None:
@@ -71,12 +82,26 @@ def error_against_truth(path: str, doppler_beta: float | None, centrings: int | 
     _, _, later = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, ends)
     _, _, earlier = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, starts)
     errors = np.array([measured[t][1] for t in ends]) - wrap_angle(later - earlier) / (ends - starts)
-    return f"{path}: " + summary(errors)
+    lines = [f"{path}: " + summary(errors)]
+    if by_acceleration:
+        acceleration = (speed_at(gt, ends) - speed_at(gt, starts)) / (ends - starts)
+        lines += [f"  {label} ({low:+g} to {high:+g} m/s^2): " + summary(errors[(acceleration >= low) & (acceleration < high)])
+                  for label, low, high in ACCELERATION_BINS]
+    return "\n".join(lines)
+
+
+def speed_at(gt: PoseSeries, t: np.ndarray, half_window: float = 0.05) -> np.ndarray:
+    """The ground truth's speed (m/s) at times ``t``, from its poses ``half_window`` s either side."""
+    x0, y0, _ = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, t - half_window)
+    x1, y1, _ = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, t + half_window)
+    return np.hypot(x1 - x0, y1 - y0) / (2.0 * half_window)
 
 
 def summary(errors: np.ndarray) -> str:
     """Mean +- standard error and median of ``errors`` (rad/s), in 1e-3 rad/s."""
     e = errors * 1e3
+    if e.size == 0:
+        return "no pairs"
     return f"{e.size} pairs: mean {e.mean():+.3f} +- {e.std() / np.sqrt(max(1, e.size)):.3f}, median {np.median(e):+.3f} (1e-3 rad/s)"
 
 
@@ -123,6 +148,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=17)
     parser.add_argument("--seconds", type=float, default=80.0)
     parser.add_argument("--cost", action="store_true", help="time the measurement on the drives instead")
+    parser.add_argument("--by-acceleration", action="store_true", help="also the error binned by the ground truth's acceleration")
     args = parser.parse_args()
     if not args.sequences and not args.doppler_pairs:
         parser.error("give drives, or --doppler-pairs OUT")
@@ -132,7 +158,7 @@ def main() -> None:
         if args.cost:
             cost(path)
         else:
-            print(error_against_truth(path, args.doppler_beta, args.centrings), flush=True)
+            print(error_against_truth(path, args.doppler_beta, args.centrings, args.by_acceleration), flush=True)
 
 
 if __name__ == "__main__":
