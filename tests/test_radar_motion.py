@@ -128,7 +128,7 @@ def test_deskewed_image_is_the_mid_sweep_snapshot():
 def _maps(tau: np.ndarray, point: tuple[float, float], velocity: tuple[float, float, float], beta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = np.empty_like(tau), np.empty_like(tau)
     x, y = (np.full_like(tau, v) for v in point)
-    source_maps()(tau, x, y, *velocity, beta, 1.0, 0.0, rows, cols)
+    source_maps()(tau, float(np.abs(tau).max()), x, y, *velocity, beta, 1.0, 0.0, rows, cols)
     return -rows, -cols  # with resolution 1 and centre 0: the source point q itself
 
 

@@ -128,7 +128,7 @@ def test_the_angle_alone_at_half_size_starts_a_full_size_parabola_where_the_turn
     later = refined.with_search_images(
         refined.prepare_image(render_moved(scans[2], *motion), 0.25, 0.25, "later.png", rotation=False, spectrum=False)
     )
-    assert later.spectrum is None and later.search_image is not None
+    assert later.spectrum is None and later.search_image is not None and later.search_spectrum is None
     spacing = np.radians(0.25)
     coarse, inside = refined.fine_vertex(earlier, later, np.radians(0.3), spacing, downsampled=True)
     assert inside and abs(np.degrees(coarse) - 0.4) < 0.035  # measured 0.025

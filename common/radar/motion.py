@@ -101,7 +101,7 @@ SERIES_TURN = 0.05
 
 
 def _source_maps(
-    tau: NDArray[np.float32], x: NDArray[np.float32], y: NDArray[np.float32], vx: float, vy: float, wz: float,
+    tau: NDArray[np.float32], longest: float, x: NDArray[np.float32], y: NDArray[np.float32], vx: float, vy: float, wz: float,
     doppler_beta: float, resolution: float, centre: float, rows: NDArray[np.float32], cols: NDArray[np.float32],
 ) -> None:
     """For every pixel ``p = (x, y)`` (FLU metres, seen at time ``tau``), the
@@ -109,7 +109,8 @@ def _source_maps(
     ``(t, theta)`` the sensor pose after ``tau`` seconds at the constant body
     velocity ``(vx, vy, wz)``, the arc, not the chord (exact for a constant
     velocity); then ``q`` moved towards the sensor by ``doppler_beta`` times
-    the speed at which the sensor closes on it, where the sensor put it. One
+    the speed at which the sensor closes on it, where the sensor put it.
+    ``longest``: the largest ``|tau|`` (the caller keeps it with ``tau``). One
     compiled pass over the image: numpy's array expressions cost about 6 ms
     an image. Where the sweep turns by under :data:`SERIES_TURN` (every
     straight or gently curving pair: 0.4 rad/s over a quarter-second sweep)
@@ -117,10 +118,6 @@ def _source_maps(
     image against 6.5 with ``math.cos`` and ``math.sin`` per pixel (the
     2-core EPYC, 2026-12-25), the same maps to 3e-5 px."""
     inverse_resolution = 1.0 / resolution
-    longest = 0.0
-    for i in range(tau.shape[0]):
-        for j in range(tau.shape[1]):
-            longest = max(longest, abs(tau[i, j]))
     series = abs(wz) * longest < SERIES_TURN
     inverse_rate = 1.0 / wz if abs(wz) >= 1e-9 else 0.0
     for i in range(tau.shape[0]):
@@ -156,7 +153,7 @@ def source_maps() -> Callable[..., None]:
     """:func:`_source_maps` compiled (:func:`fdrio.compiled.compile_cached`),
     at the first de-skew: a process that never de-skews does not pay numba's import."""
     one = np.zeros((1, 1), np.float32)
-    return compile_cached(_source_maps, "de-skew maps", one, one, one, 1.0, 0.0, 0.1, 0.049, 0.1, 0.5, one.copy(), one.copy())
+    return compile_cached(_source_maps, "de-skew maps", one, 0.0, one, one, 1.0, 0.0, 0.1, 0.049, 0.1, 0.5, one.copy(), one.copy())
 
 
 class Deskewer:
@@ -177,6 +174,7 @@ class Deskewer:
         self._angle = np.mod(np.arctan2(y_right, x), 2.0 * np.pi)
         self._tau_key: bytes | None = None
         self._tau: NDArray[np.float32] | None = None
+        self._longest_tau = 0.0  # the largest |tau|, kept with it for the maps' series test
         #: the last source maps and what they were made for (timing, velocity):
         #: both scans of a pair are de-skewed at one velocity, and on a nominal
         #: sweep they share the timing, so the second reuses the first's maps
@@ -187,6 +185,7 @@ class Deskewer:
         key = timing.key()
         if self._tau_key != key:
             self._tau = pixel_time_offsets(timing, self._angle)
+            self._longest_tau = float(np.abs(self._tau).max())
             self._tau_key = key
         assert self._tau is not None
         return self._tau
@@ -206,6 +205,6 @@ class Deskewer:
         if self._maps_key != key or self._maps is None:
             rows = np.empty((self.size, self.size), np.float32)
             cols = np.empty((self.size, self.size), np.float32)
-            source_maps()(tau, self._x, self._y, *velocity, beta, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
+            source_maps()(tau, self._longest_tau, self._x, self._y, *velocity, beta, float(self.resolution), (self.size - 1) / 2.0, rows, cols)
             self._maps, self._maps_key = (rows, cols), key
         return self._maps

@@ -258,7 +258,9 @@ class RadarFrontEnd:
         if self._search is None or prepared.search_image is not None:
             return prepared
         small = cv2.resize(prepared.image, (self._search.size, self._search.size), interpolation=cv2.INTER_AREA)
-        return dataclasses.replace(prepared, search_image=small, search_spectrum=self._search.spectrum(small))
+        # a scan prepared without its spectrum is only ever turned, at both sizes: its small one would go unused
+        spectrum = self._search.spectrum(small) if prepared.spectrum is not None else None
+        return dataclasses.replace(prepared, search_image=small, search_spectrum=spectrum)
 
     def _full_trial(self, earlier: PreparedScan, later: PreparedScan, angle: float, refinement: str = "none") -> Peak:
         if abs(angle) < TURN_TOLERANCE and later.spectrum is not None:  # rendered at the headings the pair needs: its spectrum is ready
