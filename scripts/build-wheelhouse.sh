@@ -54,7 +54,7 @@ mkdir -p "$OUT"
 # filterpy are built into wheels here, once).
 "$PY" -m pip wheel --quiet --wheel-dir "$TMP/all" --constraint "$TMP/constraints.txt" -r "$TMP/dependencies.txt"
 # The build backend for installing fdrio from source inside the image.
-"$PY" -m pip download --quiet --only-binary=:all: --dest "$OUT" "setuptools>=68" wheel
+"$PY" -m pip download --quiet --only-binary=:all: --dest "$OUT" "setuptools>=77" wheel
 
 # Keep the wheels and pin the closure (fdrio itself is built in the image
 # from the source it copies, in a later layer).
