@@ -1,7 +1,7 @@
 """How far the radar's own de-skewed yaw is off, and what the Doppler shift does to it.
 
 Usage:
-``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N] [--by-acceleration]``
+``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N] [--by-acceleration] [--by-speed]``
 ``python benchmarks/own_yaw_error.py --doppler-pairs OUT [--seed S] [--seconds T]``
 ``python benchmarks/own_yaw_error.py --cost SEQ``
 
@@ -12,7 +12,9 @@ prints its error against the ground truth: mean, its standard error, and
 median, in 1e-3 rad/s. ``--doppler-beta`` and ``--centrings`` set
 ``radar.doppler_beta`` and ``radar.own_yaw_centrings``; ``--by-acceleration``
 adds the error over the pairs where the ground truth slows down, speeds
-up (by over 0.5 m/s^2) and neither. Meant for drives that
+up (by over 0.5 m/s^2) and neither, ``--by-speed`` over the ground truth's
+mean speed bins (the distance a sweep travels, which the de-skew undoes,
+grows with it). Meant for drives that
 start moving (``fdrio simulate --initial-rest 0``): only they are measured.
 This is a diagnosis: it reads the ground truth, which no estimator does.
 
@@ -63,14 +65,19 @@ def own_yaw(path: str | Path, doppler_beta: float | None = None, centrings: int 
 
 #: ground-truth acceleration bins of ``--by-acceleration``, m/s^2
 ACCELERATION_BINS = (("slowing down", -np.inf, -0.5), ("between", -0.5, 0.5), ("speeding up", 0.5, np.inf))
+#: ground-truth mean-speed bins of ``--by-speed``, m/s
+SPEED_BINS = (("under 5 m/s", 0.0, 5.0), ("5 to 10 m/s", 5.0, 10.0), ("10 to 15 m/s", 10.0, 15.0), ("over 15 m/s", 15.0, np.inf))
 
 
-def error_against_truth(path: str, doppler_beta: float | None, centrings: int | None, by_acceleration: bool = False) -> str:
+def error_against_truth(
+    path: str, doppler_beta: float | None, centrings: int | None, by_acceleration: bool = False, by_speed: bool = False
+) -> str:
     """The own yaw's error against the ground truth's turn over each
     measured pair: one line, and with ``by_acceleration`` one more per
     :data:`ACCELERATION_BINS` bin of the ground truth's acceleration over
     the pair (both scans are de-skewed at the pair's mean velocity, so a
-    car that speeds up swept them at others)."""
+    car that speeds up swept them at others), with ``by_speed`` one per
+    :data:`SPEED_BINS` bin of its mean speed over the pair."""
     measured = own_yaw(path, doppler_beta, centrings)
     gt = open_sequence(path).ground_truth()
     if gt is None:
@@ -85,9 +92,15 @@ def error_against_truth(path: str, doppler_beta: float | None, centrings: int | 
     lines = [f"{path}: " + summary(errors)]
     if by_acceleration:
         acceleration = (speed_at(gt, ends) - speed_at(gt, starts)) / (ends - starts)
-        lines += [f"  {label} ({low:+g} to {high:+g} m/s^2): " + summary(errors[(acceleration >= low) & (acceleration < high)])
-                  for label, low, high in ACCELERATION_BINS]
+        lines += binned(errors, acceleration, ACCELERATION_BINS, "m/s^2")
+    if by_speed:
+        lines += binned(errors, 0.5 * (speed_at(gt, ends) + speed_at(gt, starts)), SPEED_BINS, "m/s")
     return "\n".join(lines)
+
+
+def binned(errors: np.ndarray, values: np.ndarray, bins: tuple[tuple[str, float, float], ...], unit: str) -> list[str]:
+    """One :func:`summary` line per ``(label, low, high)`` bin of ``values``."""
+    return [f"  {label} ({low:+g} to {high:+g} {unit}): " + summary(errors[(values >= low) & (values < high)]) for label, low, high in bins]
 
 
 def speed_at(gt: PoseSeries, t: np.ndarray, half_window: float = 0.05) -> np.ndarray:
@@ -149,6 +162,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=80.0)
     parser.add_argument("--cost", action="store_true", help="time the measurement on the drives instead")
     parser.add_argument("--by-acceleration", action="store_true", help="also the error binned by the ground truth's acceleration")
+    parser.add_argument("--by-speed", action="store_true", help="also the error binned by the ground truth's mean speed")
     args = parser.parse_args()
     if not args.sequences and not args.doppler_pairs:
         parser.error("give drives, or --doppler-pairs OUT")
@@ -158,7 +172,7 @@ def main() -> None:
         if args.cost:
             cost(path)
         else:
-            print(error_against_truth(path, args.doppler_beta, args.centrings, args.by_acceleration), flush=True)
+            print(error_against_truth(path, args.doppler_beta, args.centrings, args.by_acceleration, args.by_speed), flush=True)
 
 
 if __name__ == "__main__":

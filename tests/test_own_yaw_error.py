@@ -1,4 +1,4 @@
-"""benchmarks/own_yaw_error.py: the ground truth's speed and the acceleration bins it reads the own yaw's error by."""
+"""benchmarks/own_yaw_error.py: the ground truth's speed and the bins it reads the own yaw's error by."""
 
 from __future__ import annotations
 
@@ -12,10 +12,16 @@ from fdrio.datasets.base import PoseSeries
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_error.py"
 
 
-def test_speed_at_reads_a_constant_acceleration_off_the_poses() -> None:
+def load_script():
+    """The benchmark script as a module (it is not part of the package)."""
     spec = importlib.util.spec_from_file_location("own_yaw_error", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def test_speed_at_reads_a_constant_acceleration_off_the_poses() -> None:
+    module = load_script()
     t = np.arange(0.0, 10.0, 0.01)
     heading = np.radians(30.0)
     along = 5.0 * t + 0.5 * 1.5 * t * t  # 5 m/s, speeding up by 1.5 m/s^2, in a straight line at 30 degrees
@@ -25,3 +31,16 @@ def test_speed_at_reads_a_constant_acceleration_off_the_poses() -> None:
     acceleration = (module.speed_at(gt, ends) - module.speed_at(gt, ends - 0.25)) / 0.25
     labels = [label for label, low, high in module.ACCELERATION_BINS if np.all((acceleration >= low) & (acceleration < high))]
     assert labels == ["speeding up"]
+
+
+def test_binned_summarises_each_speed_bin_over_its_own_pairs_only() -> None:
+    module = load_script()
+    errors = np.array([1e-3, 3e-3, -2e-3, -4e-3, 5e-3])  # rad/s
+    speeds = np.array([2.0, 4.0, 7.0, 9.0, 20.0])  # m/s: two under 5, two at 5 to 10, none at 10 to 15, one over 15
+    lines = module.binned(errors, speeds, module.SPEED_BINS, "m/s")
+    assert [line.split(" (")[0].strip() for line in lines] == [label for label, _, _ in module.SPEED_BINS]
+    assert lines[0].endswith(module.summary(errors[:2]))
+    assert lines[1].endswith(module.summary(errors[2:4]))
+    assert lines[2].endswith("no pairs")
+    assert lines[3].endswith(module.summary(errors[4:]))
+    assert module.summary(errors[:2]) != module.summary(errors[2:4])
