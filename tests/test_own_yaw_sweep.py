@@ -1,8 +1,10 @@
-"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure."""
+"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure, and a span joins the right pairs."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
+import sys
 from pathlib import Path
 
 from fdrio.config import RadarConfig
@@ -11,18 +13,39 @@ from fdrio.radar.odometry import RadarMeasurement, Registration
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_sweep.py"
 
 
+def _script():
+    """The script as a module (registered, so that its dataclass resolves its own annotations)."""
+    spec = importlib.util.spec_from_file_location("own_yaw_sweep", SCRIPT)
+    module = sys.modules["own_yaw_sweep"] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _pair(index: int, wz: float) -> RadarMeasurement:
     registration = Registration(1.0, 0.0, wz * 0.25, 0.9, rotation_source="gyro")
     return RadarMeasurement(index * 0.25, (index - 1) * 0.25, 4.0, 0.0, wz, 0.9, registration, True, own_wz=wz + 0.001)
 
 
 def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
-    spec = importlib.util.spec_from_file_location("own_yaw_sweep", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script()
     outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.0, 0.005, 0.03, 0.01, -0.03, 0.0, 0.015], start=1)]
     kept = module.kept(outputs, RadarConfig(own_yaw_every=2, own_yaw_max_rate=0.02))
     assert [m.own_wz is not None for _, m in kept[1:]] == [False, True, False, True, False, True, False]
     every_pair = module.kept(outputs, RadarConfig(own_yaw_every=1, own_yaw_max_rate=0.012))
     assert [m.own_wz is not None for _, m in every_pair[1:]] == [True, True, False, True, False, True, False]
     assert kept[0] == (0.0, None) and kept[2][1].vx == 4.0
+
+
+def test_span_back_joins_the_pairs_before_and_refuses_a_gap() -> None:
+    module = _script()
+    outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.004, 0.008, 0.012, 0.0], start=1)]
+    span = module.span_back(outputs, 3, 2)
+    assert (span.start, span.end, span.t0) == (1, 3, 0.25)
+    assert abs(span.around - 0.25 * (0.008 + 0.012)) < 1e-15
+    assert span.velocity[0] == 4.0 and abs(span.velocity[2] - 0.010) < 1e-12
+    assert module.span_back(outputs, 1, 2) is None  # no scan two pairs back
+    assert module.span_back(outputs, 2, 2).start == 0  # back to the drive's first scan
+    outputs[3] = (0.75, dataclasses.replace(outputs[3][1], accepted=False))
+    assert module.span_back(outputs, 4, 2) is None  # a rejected pair inside
+    outputs[2] = (0.5, None)
+    assert module.span_back(outputs, 3, 2) is None  # a missing pair inside
