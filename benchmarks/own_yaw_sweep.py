@@ -27,9 +27,9 @@ import itertools
 import numpy as np
 
 from fdrio.config import FdrioConfig, RadarConfig
+from fdrio.datasets.base import SequenceReader
 from fdrio.datasets.registry import open_sequence
 from fdrio.evaluation.kitti import default_step, evaluate_trajectory
-from fdrio.datasets.base import SequenceReader
 from fdrio.pipeline.offline import cart_resolution, refuse, run_offline
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 from fdrio.radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted
@@ -105,13 +105,14 @@ def main() -> None:
         reader = open_sequence(path)
         gt, step = reader.ground_truth(), default_step(reader.format_name)
         config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
-        config.radar = dataclasses.replace(config.radar, own_yaw_every=1, own_yaw_max_rate=float("inf"))
+        default_radar = config.radar
+        config.radar = dataclasses.replace(default_radar, own_yaw_every=1, own_yaw_max_rate=float("inf"))
         outputs = run_offline(reader, config, progress=False).radar_outputs
         fused = {
             (every, max_rate): kept(outputs, dataclasses.replace(config.radar, own_yaw_every=every, own_yaw_max_rate=max_rate))
             for every, max_rate in settings
         }
-        default_pairs = kept(outputs, apply_preset(FdrioConfig(), DEFAULT_PRESET).radar)
+        default_pairs = kept(outputs, default_radar)
         fused.update({span: over_span(reader, config, default_pairs, span) for span in spans})
         line = []
         for setting, pairs in fused.items():

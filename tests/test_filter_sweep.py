@@ -3,26 +3,20 @@ own drift (only the filter reruns), and a name that is no float setting is refus
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
+from benchmark_scripts import load_benchmark
 from fdrio.config import FdrioConfig
 from fdrio.datasets.registry import open_sequence
 from fdrio.evaluation.kitti import default_step, evaluate_trajectory
 from fdrio.pipeline.offline import run_offline
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "filter_sweep.py"
-
-
 @pytest.fixture(scope="module")
 def filter_sweep():
-    spec = importlib.util.spec_from_file_location("filter_sweep", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("filter_sweep")
 
 
 def test_the_default_value_reproduces_the_default_run_and_another_value_moves_it(filter_sweep, short_drives: dict[str, Path]) -> None:

@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
+from benchmark_scripts import load_benchmark
 from fdrio.datasets.base import SIMULATED_MARKER
 from fdrio.datasets.registry import open_sequence
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "other_simulator.py"
-
-
 def test_the_drive_records_the_other_imu_and_route_and_opens(tmp_path: Path, monkeypatch) -> None:
-    spec = importlib.util.spec_from_file_location("other_simulator", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_benchmark("other_simulator")
     monkeypatch.setattr(sys, "argv", ["other_simulator.py", "boreas", "7", str(tmp_path), "--seconds", "2"])
     module.main()
     (sequence,) = [p for p in tmp_path.iterdir() if p.is_dir()]
@@ -28,9 +23,7 @@ def test_the_drive_records_the_other_imu_and_route_and_opens(tmp_path: Path, mon
 
 
 def test_its_initial_rest_can_be_removed(tmp_path: Path, monkeypatch) -> None:
-    spec = importlib.util.spec_from_file_location("other_simulator", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_benchmark("other_simulator")
     monkeypatch.setattr(sys, "argv", ["other_simulator.py", "mulran", "7", str(tmp_path), "--seconds", "1", "--initial-rest", "0"])
     module.main()
     (sequence,) = [p for p in tmp_path.iterdir() if p.is_dir()]

@@ -2,26 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
+from benchmark_scripts import load_benchmark
 from fdrio.datasets.base import PoseSeries
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_error.py"
-
-
-def load_script():
-    """The benchmark script as a module (it is not part of the package)."""
-    spec = importlib.util.spec_from_file_location("own_yaw_error", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_speed_at_reads_a_constant_acceleration_off_the_poses() -> None:
-    module = load_script()
+    module = load_benchmark("own_yaw_error")
     t = np.arange(0.0, 10.0, 0.01)
     heading = np.radians(30.0)
     along = 5.0 * t + 0.5 * 1.5 * t * t  # 5 m/s, speeding up by 1.5 m/s^2, in a straight line at 30 degrees
@@ -34,7 +22,7 @@ def test_speed_at_reads_a_constant_acceleration_off_the_poses() -> None:
 
 
 def test_binned_summarises_each_speed_bin_over_its_own_pairs_only() -> None:
-    module = load_script()
+    module = load_benchmark("own_yaw_error")
     errors = np.array([1e-3, 3e-3, -2e-3, -4e-3, 5e-3])  # rad/s
     speeds = np.array([2.0, 4.0, 7.0, 9.0, 20.0])  # m/s: two under 5, two at 5 to 10, none at 10 to 15, one over 15
     lines = module.binned(errors, speeds, module.SPEED_BINS, "m/s")

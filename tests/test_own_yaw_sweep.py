@@ -3,22 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
-from pathlib import Path
 
+from benchmark_scripts import load_benchmark
 from fdrio.config import RadarConfig
 from fdrio.radar.odometry import RadarMeasurement, Registration
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "own_yaw_sweep.py"
-
-
-def _script():
-    """The script as a module (registered, so that its dataclass resolves its own annotations)."""
-    spec = importlib.util.spec_from_file_location("own_yaw_sweep", SCRIPT)
-    module = sys.modules["own_yaw_sweep"] = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _pair(index: int, wz: float) -> RadarMeasurement:
@@ -27,7 +15,7 @@ def _pair(index: int, wz: float) -> RadarMeasurement:
 
 
 def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
-    module = _script()
+    module = load_benchmark("own_yaw_sweep")
     outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.0, 0.005, 0.03, 0.01, -0.03, 0.0, 0.015], start=1)]
     kept = module.kept(outputs, RadarConfig(own_yaw_every=2, own_yaw_max_rate=0.02))
     assert [m.own_wz is not None for _, m in kept[1:]] == [False, True, False, True, False, True, False]
@@ -37,7 +25,7 @@ def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
 
 
 def test_span_back_joins_the_pairs_before_and_refuses_a_gap() -> None:
-    module = _script()
+    module = load_benchmark("own_yaw_sweep")
     outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.004, 0.008, 0.012, 0.0], start=1)]
     span = module.span_back(outputs, 3, 2)
     assert (span.start, span.end, span.t0) == (1, 3, 0.25)
