@@ -4,6 +4,7 @@ Usage:
 ``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N] [--by-acceleration] [--by-speed]``
 ``python benchmarks/own_yaw_error.py --doppler-pairs OUT [--seed S] [--seconds T]``
 ``python benchmarks/own_yaw_error.py --cost SEQ``
+``python benchmarks/own_yaw_error.py --beam-pairs OUT [--seed S] [--seconds T] [--format F] [--narrow-beam W]``
 
 The first form runs the default preset on each drive with the radar's own
 yaw (:mod:`fdrio.radar.deskewed_yaw`) measured on every pair the filter
@@ -24,6 +25,11 @@ Doppler shift and without, and every moving pair's own yaw is compared
 between the two renderings, paired by time (same scene, same speckle
 draws): with the shift left in (``doppler_beta = 0``) and undone (the
 scans' own constant). README ("Presets and configuration") quotes both.
+
+``--beam-pairs``: the same for the antenna's beam width: one drive rendered
+with the simulator's beam (1.8 degrees one way) and with a narrow one
+(``--narrow-beam``, 0.3), each own yaw's error against the ground truth,
+and the paired difference. README ("Known limitations") quotes it.
 
 ``--cost``: what the measurement costs, in CPU time of ``fdrio run`` with
 one worker (so that nothing else shares the process clock): the default
@@ -78,7 +84,11 @@ def error_against_truth(
     the pair (both scans are de-skewed at the pair's mean velocity, so a
     car that speeds up swept them at others), with ``by_speed`` one per
     :data:`SPEED_BINS` bin of its mean speed over the pair."""
-    measured = own_yaw(path, doppler_beta, centrings)
+    return errors_line(path, own_yaw(path, doppler_beta, centrings), by_acceleration, by_speed)
+
+
+def errors_line(path: str, measured: OwnYaw, by_acceleration: bool = False, by_speed: bool = False) -> str:
+    """:func:`error_against_truth` for an own yaw already measured on ``path``."""
     gt = open_sequence(path).ground_truth()
     if gt is None:
         raise SystemExit(f"{path}: needs ground truth")
@@ -118,20 +128,45 @@ def summary(errors: np.ndarray) -> str:
     return f"{e.size} pairs: mean {e.mean():+.3f} +- {e.std() / np.sqrt(max(1, e.size)):.3f}, median {np.median(e):+.3f} (1e-3 rad/s)"
 
 
+def rendered(out: Path, seed: int, seconds: float, renders: dict[str, RenderConfig], fmt: str = "boreas") -> dict[str, Path]:
+    """One moving-start drive rendered once per sensor model of ``renders``
+    into ``out / label``: the same route, world and random draws, so that
+    the own yaws of two renderings pair up by time."""
+    route = RouteConfig(initial_rest=0.0)
+    return {
+        label: simulate_sequence(SimConfig(seed=seed, seconds=seconds, route_config=route, render=render), out / label, fmt)
+        for label, render in renders.items()
+    }
+
+
+def paired_difference(measured: OwnYaw, reference: OwnYaw) -> str:
+    """:func:`summary` of ``measured`` minus ``reference`` over the pairs both measured."""
+    common = sorted(set(measured) & set(reference))
+    return summary(np.array([measured[t][1] - reference[t][1] for t in common]))
+
+
 def doppler_pairs(out: Path, seed: int, seconds: float) -> None:
     """Render one moving-start drive with and without Doppler, print the paired differences."""
-    route = RouteConfig(initial_rest=0.0)
-    drives = {
-        beta: simulate_sequence(SimConfig(seed=seed, seconds=seconds, route_config=route, render=RenderConfig(doppler_beta=beta)), out / f"doppler-{beta:g}", "boreas")
-        for beta in (RenderConfig().doppler_beta, 0.0)
-    }
-    shifted, plain = drives[RenderConfig().doppler_beta], drives[0.0]
-    reference = own_yaw(plain, doppler_beta=0.0)
-    for label, beta in (("left in", 0.0), ("undone", None)):
-        measured = own_yaw(shifted, doppler_beta=beta)
-        common = sorted(set(measured) & set(reference))
-        print(f"seed {seed}, {seconds:g} s, Doppler {label}: own yaw minus the Doppler-free rendering's, "
-              + summary(np.array([measured[t][1] - reference[t][1] for t in common])))
+    beta = RenderConfig().doppler_beta
+    drives = rendered(out, seed, seconds, {f"doppler-{beta:g}": RenderConfig(doppler_beta=beta), "doppler-0": RenderConfig(doppler_beta=0.0)})
+    reference = own_yaw(drives["doppler-0"], doppler_beta=0.0)
+    for label, undo in (("left in", 0.0), ("undone", None)):
+        measured = own_yaw(drives[f"doppler-{beta:g}"], doppler_beta=undo)
+        print(f"seed {seed}, {seconds:g} s, Doppler {label}: own yaw minus the Doppler-free rendering's, " + paired_difference(measured, reference))
+
+
+def beam_pairs(out: Path, seed: int, seconds: float, fmt: str, narrow: float) -> None:
+    """Render one moving-start drive with the simulator's antenna beam and
+    with a ``narrow`` one (degrees), and print each own yaw's error against
+    the ground truth and their paired difference: how much of the error the
+    beam's width makes (a reflector's echo is an arc the beam's width long,
+    whose orientation turns with the bearing between the two scans)."""
+    wide = RenderConfig().beam_width_deg
+    drives = rendered(out, seed, seconds, {f"beam-{wide:g}": RenderConfig(), f"beam-{narrow:g}": RenderConfig(beam_width_deg=narrow)}, fmt)
+    measured = {label: own_yaw(path) for label, path in drives.items()}
+    for label, path in drives.items():
+        print(f"seed {seed} ({fmt}), {seconds:g} s, {label} degrees: " + errors_line(str(path), measured[label]))
+    print(f"seed {seed} ({fmt}): beam {narrow:g} minus beam {wide:g} degrees, " + paired_difference(measured[f"beam-{narrow:g}"], measured[f"beam-{wide:g}"]))
 
 
 def cost(path: str) -> None:
@@ -158,16 +193,21 @@ def main() -> None:
     parser.add_argument("--doppler-beta", type=float, default=None, help="radar.doppler_beta (default: the scans' own)")
     parser.add_argument("--centrings", type=int, default=None, help="radar.own_yaw_centrings (default: the preset's)")
     parser.add_argument("--doppler-pairs", type=Path, metavar="OUT", help="simulate one drive with and without Doppler into OUT and compare")
+    parser.add_argument("--beam-pairs", type=Path, metavar="OUT", help="simulate one drive with the default and a narrow beam into OUT and compare")
+    parser.add_argument("--narrow-beam", type=float, default=0.3, help="--beam-pairs: the narrow beam's one-way width, degrees")
+    parser.add_argument("--format", default="boreas", choices=("boreas", "mulran"), help="--beam-pairs: the layout to render")
     parser.add_argument("--seed", type=int, default=17)
     parser.add_argument("--seconds", type=float, default=80.0)
     parser.add_argument("--cost", action="store_true", help="time the measurement on the drives instead")
     parser.add_argument("--by-acceleration", action="store_true", help="also the error binned by the ground truth's acceleration")
     parser.add_argument("--by-speed", action="store_true", help="also the error binned by the ground truth's mean speed")
     args = parser.parse_args()
-    if not args.sequences and not args.doppler_pairs:
-        parser.error("give drives, or --doppler-pairs OUT")
+    if not args.sequences and not args.doppler_pairs and not args.beam_pairs:
+        parser.error("give drives, or --doppler-pairs OUT, or --beam-pairs OUT")
     if args.doppler_pairs:
         doppler_pairs(args.doppler_pairs, args.seed, args.seconds)
+    if args.beam_pairs:
+        beam_pairs(args.beam_pairs, args.seed, args.seconds, args.format, args.narrow_beam)
     for path in args.sequences:
         if args.cost:
             cost(path)

@@ -1,4 +1,4 @@
-"""benchmarks/own_yaw_error.py: the ground truth's speed and the bins it reads the own yaw's error by."""
+"""benchmarks/own_yaw_error.py: the ground truth's speed, the bins it reads the own yaw's error by, and the pairing of two renderings."""
 
 from __future__ import annotations
 
@@ -32,3 +32,11 @@ def test_binned_summarises_each_speed_bin_over_its_own_pairs_only() -> None:
     assert lines[2].endswith("no pairs")
     assert lines[3].endswith(module.summary(errors[4:]))
     assert module.summary(errors[:2]) != module.summary(errors[2:4])
+
+
+def test_paired_difference_uses_only_the_pairs_both_renderings_measured() -> None:
+    module = load_benchmark("own_yaw_error")
+    reference = {1.0: (0.75, 1e-3), 1.25: (1.0, 2e-3), 1.5: (1.25, -1e-3)}
+    measured = {1.0: (0.75, 3e-3), 1.5: (1.25, 0.0), 1.75: (1.5, 9.0)}  # 1.25 missing, 1.75 unpaired
+    assert module.paired_difference(measured, reference) == module.summary(np.array([2e-3, 1e-3]))
+    assert module.paired_difference(measured, reference) != module.summary(np.array([2e-3, 1e-3, 9.0]))
