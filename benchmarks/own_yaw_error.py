@@ -1,4 +1,4 @@
-"""How far the radar's own de-skewed yaw is off, and what the Doppler shift does to it.
+"""How far the radar's own de-skewed yaw is off, and what the Doppler shift and the beam width do to it.
 
 Usage:
 ``python benchmarks/own_yaw_error.py SEQ [SEQ ...] [--doppler-beta B] [--centrings N] [--by-acceleration] [--by-speed]``
