@@ -207,6 +207,8 @@ def main() -> None:
     if args.doppler_pairs:
         doppler_pairs(args.doppler_pairs, args.seed, args.seconds)
     if args.beam_pairs:
+        if not 0 < args.narrow_beam != RenderConfig().beam_width_deg:
+            parser.error(f"--narrow-beam must be positive and differ from the simulator's {RenderConfig().beam_width_deg:g} degrees")
         beam_pairs(args.beam_pairs, args.seed, args.seconds, args.format, args.narrow_beam)
     for path in args.sequences:
         if args.cost:

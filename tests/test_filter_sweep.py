@@ -14,6 +14,7 @@ from fdrio.evaluation.kitti import default_step, evaluate_trajectory
 from fdrio.pipeline.offline import run_offline
 from fdrio.presets import DEFAULT_PRESET, apply_preset
 
+
 @pytest.fixture(scope="module")
 def filter_sweep():
     return load_benchmark("filter_sweep")

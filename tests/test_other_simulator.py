@@ -10,6 +10,7 @@ from benchmark_scripts import load_benchmark
 from fdrio.datasets.base import SIMULATED_MARKER
 from fdrio.datasets.registry import open_sequence
 
+
 def test_the_drive_records_the_other_imu_and_route_and_opens(tmp_path: Path, monkeypatch) -> None:
     module = load_benchmark("other_simulator")
     monkeypatch.setattr(sys, "argv", ["other_simulator.py", "boreas", "7", str(tmp_path), "--seconds", "2"])
