@@ -151,6 +151,15 @@ class RadarConfig:
     #: half-size search images (``rotation_search_downsample``): they only
     #: have to land near the top, at a quarter of a full-size one's cost
     own_yaw_centrings: int = 2
+    #: ... from the scan this many scans back to the pair's last (1: the
+    #: pair's own two scans), around the gyro's turn over them; what the radar
+    #: and the gyro disagree by over those scans then stands for the pair's
+    #: (:meth:`fdrio.radar.deskewed_yaw.DeskewedYaw.measure`). Why: what
+    #: leans the measurement is mostly fixed per registration, not per
+    #: second, so a longer span divides it. Eight (two seconds at 4 Hz)
+    #: measured better than one and two on ten held-out drives that start
+    #: moving (README, "Presets")
+    own_yaw_span: int = 8
 
 
 @dataclass
@@ -524,6 +533,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.own_yaw_every must be at least 1, got {r.own_yaw_every}")
     if r.own_yaw_centrings < 1:
         raise ConfigError(f"radar.own_yaw_centrings must be at least 1, got {r.own_yaw_centrings}")
+    if r.own_yaw_span < 1:
+        raise ConfigError(f"radar.own_yaw_span must be at least 1, got {r.own_yaw_span}")
     if r.own_yaw_max_rate <= 0:
         raise ConfigError(f"radar.own_yaw_max_rate must be positive, got {r.own_yaw_max_rate}")
     if config.kalman.integration not in ("hold", "trapezoid"):

@@ -270,7 +270,7 @@ class _Loop:
             if scan.usable:
                 self.partner_t = scan.t
                 if self.gyro is not None:
-                    self.gyro.forget_before(scan.t - GYRO_KEEP_S)
+                    self.gyro.forget_before(min(scan.t - GYRO_KEEP_S, self.registrar.gyro_needed_from))
 
     def _reject(self) -> None:
         self.rejected += 1

@@ -44,6 +44,7 @@ def test_a_file_overrides_the_preset_it_names(tmp_path: Path) -> None:
         ("[radar]\nown_yaw_every = 0\n", "own_yaw_every must be at least 1"),
         ("[radar]\nown_yaw_max_rate = 0.0\n", "own_yaw_max_rate must be positive"),
         ("[radar]\nown_yaw_centrings = 0\n", "own_yaw_centrings must be at least 1"),
+        ("[radar]\nown_yaw_span = 0\n", "own_yaw_span must be at least 1"),
         ("[radar]\ndoppler_beta = -0.049\n", r"doppler_beta must be in \[0, 1\) seconds"),
         ("[radar]\ndoppler_beta = nan\n", r"doppler_beta must be in \[0, 1\) seconds"),
     ],

@@ -1,8 +1,6 @@
-"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure, and a span joins the right pairs."""
+"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure."""
 
 from __future__ import annotations
-
-import dataclasses
 
 from benchmark_scripts import load_benchmark
 from fdrio.config import RadarConfig
@@ -23,17 +21,3 @@ def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
     assert [m.own_wz is not None for _, m in every_pair[1:]] == [True, True, False, True, False, True, False]
     assert kept[0] == (0.0, None) and kept[2][1].vx == 4.0
 
-
-def test_span_back_joins_the_pairs_before_and_refuses_a_gap() -> None:
-    module = load_benchmark("own_yaw_sweep")
-    outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.004, 0.008, 0.012, 0.0], start=1)]
-    span = module.span_back(outputs, 3, 2)
-    assert (span.start, span.end, span.t0) == (1, 3, 0.25)
-    assert abs(span.around - 0.25 * (0.008 + 0.012)) < 1e-15
-    assert span.velocity[0] == 4.0 and abs(span.velocity[2] - 0.010) < 1e-12
-    assert module.span_back(outputs, 1, 2) is None  # no scan two pairs back
-    assert module.span_back(outputs, 2, 2).start == 0  # back to the drive's first scan
-    outputs[3] = (0.75, dataclasses.replace(outputs[3][1], accepted=False))
-    assert module.span_back(outputs, 4, 2) is None  # a rejected pair inside
-    outputs[2] = (0.5, None)
-    assert module.span_back(outputs, 3, 2) is None  # a missing pair inside

@@ -19,7 +19,8 @@ import pytest
 from fdrio.config import RadarConfig
 from fdrio.datasets.base import RadarScan
 from fdrio.radar.motion import Deskewer, SweepTiming, pixel_time_offsets, source_maps
-from fdrio.radar.deskewed_yaw import DeskewedYaw
+from fdrio.fusion.gyro import GyroIntegral
+from fdrio.radar.deskewed_yaw import DeskewedYaw, span_start, span_turn
 from fdrio.radar.odometry import RadarFrontEnd, RadarOdometry, refined_radar_config
 
 N_AZ = 400
@@ -229,8 +230,8 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     do, started from a gyro turn off by a bias of 0.004 or 0.01 rad/s times
     the pair, and ends nearly where it would from the true turn; and a pair's measurement carries it as ``own_wz`` where asked
     (this world's 0.1 rad/s turn is a curve by the default's rule, so the
-    rule is widened here)."""
-    front_end = RadarFrontEnd(dataclasses.replace(CONFIG, own_yaw_max_rate=1.0), RES)
+    rule is widened here). The pair alone: a span of one scan."""
+    front_end = RadarFrontEnd(dataclasses.replace(CONFIG, own_yaw_max_rate=1.0, own_yaw_span=1), RES)
     own = DeskewedYaw(front_end)
     earlier, later = render(0.0), render(PERIOD)
     true_turn = YAW_RATE * PERIOD
@@ -254,8 +255,67 @@ def test_the_deskewed_yaw_is_free_of_the_distortion_and_of_where_its_search_star
     measured = own.measure(measurement, earlier, later, index=8)
     assert abs(np.degrees(measured.own_wz * PERIOD - true_turn)) < max(0.03, 2.0 * undistorted) and measured.vx == measurement.vx
     assert own.measure(measurement, earlier, later, index=6).own_wz is None  # every fourth scan's pair only
-    on_a_curve = DeskewedYaw(RadarFrontEnd(CONFIG, RES))  # the default: 0.1 rad/s is above own_yaw_max_rate
+    on_a_curve = DeskewedYaw(RadarFrontEnd(dataclasses.replace(CONFIG, own_yaw_span=1), RES))  # the default rate: 0.1 rad/s is above own_yaw_max_rate
     assert on_a_curve.measure(measurement, earlier, later, index=8).own_wz is None
+
+
+def _biased_gyro(bias: float) -> GyroIntegral:
+    """This world's gyro, off by ``bias`` (rad/s), from a second before the first sweep."""
+    t = np.arange(-1.0, 3.0, 0.005)
+    return GyroIntegral.of(t, np.full(t.shape, YAW_RATE + bias))
+
+
+def test_a_span_measures_the_pairs_yaw_rate_free_of_the_gyro_bias():
+    """With ``radar.own_yaw_span`` the turn is measured from the scan that
+    many back, and the pair's rate is its gyro rate less what the radar and
+    the gyro disagree by over the span: under a gyro off by 0.004 rad/s
+    the pair's ``own_wz`` is the true rate, as the pair alone gives it; no
+    measurement where the gyro does not cover the span, or the span turns
+    faster than ``own_yaw_max_rate``."""
+    bias, span = 0.004, 3
+    config = dataclasses.replace(CONFIG, own_yaw_max_rate=1.0, own_yaw_span=span)
+    own = DeskewedYaw(RadarFrontEnd(config, RES))
+    gyro = _biased_gyro(bias)
+    plain = RadarOdometry(dataclasses.replace(config, gyro_prior=True), RES)
+    partner, later = render((span - 1) * PERIOD), render(span * PERIOD)
+    measurement = plain.register(plain.front_end.prepare(partner), plain.front_end.prepare(later), turn=gyro.turn(partner.timestamp, later.timestamp))
+    assert abs(measurement.registration.dyaw / PERIOD - YAW_RATE - bias) < 1e-9  # the gyro's, bias and all
+    measured = own.measure(measurement, render(0.0), later, index=8, gyro=gyro)
+    assert abs(measured.own_wz - YAW_RATE) < 0.25 * bias
+    assert own.measure(measurement, render(0.0), later, index=8, gyro=None).own_wz is None
+    short = GyroIntegral.of(np.arange(0.3, 3.0, 0.005), np.full(540, YAW_RATE + bias))
+    assert own.measure(measurement, render(0.0), later, index=8, gyro=short).own_wz is None
+    straight_only = DeskewedYaw(RadarFrontEnd(dataclasses.replace(config, own_yaw_max_rate=YAW_RATE + 2 * bias), RES))
+    t = np.arange(-1.0, 3.0, 0.005)
+    curving = GyroIntegral.of(t, np.where(t < 0.2, 0.5, YAW_RATE + bias))  # the pair turns as slowly as before, the span faster
+    assert straight_only.measure(measurement, render(0.0), later, index=8, gyro=_biased_gyro(bias)).own_wz is not None
+    assert straight_only.measure(measurement, render(0.0), later, index=8, gyro=curving).own_wz is None
+
+
+def test_a_spans_rate_is_the_pairs_gyro_rate_corrected_by_the_span_disagreement(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The pair's own yaw rate is its gyro rate plus the radar's turn over
+    the span less the gyro's, per second of the span: on a span whose rate
+    changes, the pair keeps its own rate, not the span's mean."""
+    config = dataclasses.replace(CONFIG, own_yaw_max_rate=1.0, own_yaw_span=4)
+    own = DeskewedYaw(RadarFrontEnd(config, RES))
+    t = np.arange(-1.0, 3.0, 0.005)
+    gyro = GyroIntegral.of(t, np.where(t > 0.5, 0.08, 0.0))  # a turn that starts mid-span
+    partner, later = render(3 * PERIOD), render(4 * PERIOD)
+    plain = RadarOdometry(dataclasses.replace(config, gyro_prior=True), RES)
+    pair_turn = gyro.turn(partner.timestamp, later.timestamp)
+    measurement = plain.register(plain.front_end.prepare(partner), plain.front_end.prepare(later), turn=pair_turn)
+    around = gyro.turn(0.0, later.timestamp)
+    monkeypatch.setattr(own, "turn", lambda earlier, later, velocity, around_: around_ + 0.002)  # the radar reads 0.002 rad more
+    measured = own.measure(measurement, render(0.0), later, index=8, gyro=gyro)
+    assert measured.own_wz == pytest.approx(pair_turn / PERIOD + 0.002 / (4 * PERIOD), abs=1e-12)
+    assert abs(pair_turn / PERIOD - around / (4 * PERIOD)) > 0.01  # the span's mean rate is another
+
+
+def test_a_span_starts_at_the_partner_or_that_many_scans_back():
+    single = dataclasses.replace(CONFIG, own_yaw_span=1)
+    assert span_start(single, 9, 8) == 8 and span_start(single, 9, 7) == 7  # a span of one: the pair's partner, whichever it is
+    spanned = dataclasses.replace(CONFIG, own_yaw_span=8)
+    assert span_start(spanned, 9, 8) == 1 and span_start(spanned, 8, 7) == 0 and span_start(spanned, 7, 6) is None
 
 
 def test_the_deskewed_yaw_of_doppler_shifted_sweeps_is_that_of_sweeps_without():

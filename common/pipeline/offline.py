@@ -25,6 +25,7 @@ from ..geometry import interpolate_poses
 from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
+from ..radar.deskewed_yaw import span_start, span_turn
 from .registration import OwnYawHorizon, measure_own_yaw, own_yaw_useful, register_sequence
 
 _DEFAULT_GEOMETRY: dict[str, RadarGeometry] = {
@@ -160,7 +161,7 @@ def run_offline(
         until = fusion.filter.radar_yaw_until
         _drop_own_yaw_after(radar_outputs, until)
         tick = time.perf_counter()
-        measured = until is not None and _with_own_yaw(reader, config, resolution, paths, radar_outputs, until, workers=workers, progress=progress)
+        measured = until is not None and _with_own_yaw(reader, config, resolution, paths, radar_outputs, until, gyro, workers=workers, progress=progress)
         times.register += time.perf_counter() - tick
         if measured:
             tick = time.perf_counter()
@@ -200,6 +201,7 @@ def _with_own_yaw(
     paths: list[Path],
     radar_outputs: list[tuple[float, RadarMeasurement | None]],
     until: float,
+    gyro: GyroIntegral | None,
     *,
     workers: int,
     progress: bool,
@@ -216,15 +218,17 @@ def _with_own_yaw(
     standstill shorter than ``stationary_hold_after_s``) still wants the
     radar's yaw, and only it knows (see :class:`OwnYawHorizon`)."""
     index_at = {t: i for i, (t, _) in enumerate(radar_outputs)}  # a pair's t_prev is its partner's time
-    jobs = [
-        (i, paths[index_at[m.t_prev]], paths[i], m)
-        for i, (t, m) in enumerate(radar_outputs)
-        if m is not None and m.own_wz is None and t <= until and m.t_prev in index_at and own_yaw_useful(config, m, i)
-    ]
+    jobs = []
+    for i, (t, m) in enumerate(radar_outputs):
+        if m is None or m.own_wz is not None or t > until or m.t_prev not in index_at or not own_yaw_useful(config, m, i):
+            continue
+        start = span_start(config.radar, i, index_at[m.t_prev])  # its partner, or its span's first scan
+        if start is not None and (start == index_at[m.t_prev] or span_turn(config.radar, m, radar_outputs[start][0], gyro) is not None):
+            jobs.append((i, paths[start], paths[i], m))
     if not jobs:
         return False
     with tqdm(total=len(jobs), unit="pair", desc=f"{reader.name}: radar yaw before the first stop", disable=not progress, leave=False) as bar:
-        for results in measure_own_yaw(reader, config, resolution, jobs, workers=workers):
+        for results in measure_own_yaw(reader, config, resolution, jobs, gyro, workers=workers):
             for i, measurement in results:
                 radar_outputs[i] = (radar_outputs[i][0], measurement)
             bar.update(len(results))

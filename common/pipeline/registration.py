@@ -23,7 +23,11 @@ closes when the bias is learned; a drive whose first pair stands still
 closes it at once (it learns its bias before it moves). Workers run ahead
 of the fusion, so they may measure a few pairs past the horizon: the
 caller drops those (:func:`own_yaw_useful`), and measures any pair before
-it that they missed (:func:`measure_own_yaw`).
+it that they missed (:func:`measure_own_yaw`). A measurement reaches back
+``radar.own_yaw_span`` scans (:func:`fdrio.radar.deskewed_yaw.span_start`):
+the worker keeps that many of its run's scans, and decodes again the few
+before its run that its first measurements reach (two a run for the
+default's span of eight and every fourth pair), only before the horizon.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from ..config import FdrioConfig
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
-from ..radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted
+from ..radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted, span_start
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from ..supervise import default_sigterm, exit_with_parent
@@ -63,8 +67,9 @@ FIRST_PAIR_WAIT_S = 5.0
 #: pairs per task of the own-yaw pass (each decodes its two scans)
 OWN_YAW_CHUNK = 8
 
-#: a pair of the own-yaw pass: the later scan's index, the earlier and the
-#: later scan's files, and the pair's gyro-turned measurement
+#: a pair of the own-yaw pass: the later scan's index, the files of the scan
+#: its own yaw is measured from (its partner, or its span's first:
+#: ``radar.own_yaw_span``) and of the later scan, and the pair's gyro-turned measurement
 OwnYawJob = tuple[int, Path, Path, RadarMeasurement]
 
 #: a worker's task: its (index, path) scans, and the scans just before them
@@ -155,6 +160,10 @@ class _Worker:
         self._first_pair_known = False
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
+        #: the current run's decoded scans by index (the last ``radar.own_yaw_span``),
+        #: and the files of the scans before it: where a span's first scan comes from
+        self._held: dict[int, RadarScan] = {}
+        self._before: dict[int, Path] = {}
 
     @functools.cached_property
     def own_yaw(self) -> DeskewedYaw:
@@ -183,11 +192,14 @@ class _Worker:
 
     def register_run(self, run: list[tuple[int, Path]], lookback: list[tuple[int, Path]], keep: int | None) -> list[ScanOutcome]:
         """Outcomes of the scans of ``run``; ``lookback`` are the scans just
-        before it (newest last), where its first scan's partner may be."""
+        before it (newest last), where its first scan's partner may be
+        (the last ``MAX_LOOKBACK``) and its first pairs' own-yaw spans start."""
         partner: HeldScan | None = None
-        for index, path in reversed(lookback):
+        self._held, self._before = {}, dict(lookback)
+        for index, path in reversed(lookback[-MAX_LOOKBACK:]):
             partner, _ = self._first(index, path)
             if partner is not None:
+                self._hold(partner.seq, partner.scan)
                 break
         outcomes = []
         for index, path in run:
@@ -196,6 +208,8 @@ class _Worker:
                 held, error = self._first(index, path)
                 outcomes.append(ScanOutcome(index, held.scan.timestamp if held else None, None, error, time.perf_counter() - start, 0.0))
                 partner = held or partner
+                if held is not None:
+                    self._hold(index, held.scan)
                 continue
             scan, error = self.decode(path)
             if scan is None:
@@ -214,15 +228,38 @@ class _Worker:
                 outcomes.append(ScanOutcome(index, None, None, str(err), load, time.perf_counter() - start - load))
                 continue
             if self.horizon is not None:
-                measurement = self._with_own_yaw(measurement, partner.scan, scan, index, first=not lookback and not any(o.measurement for o in outcomes))
+                measurement = self._with_own_yaw(measurement, partner, scan, index, first=not lookback and not any(o.measurement for o in outcomes))
             kept = (earlier, later) if index == keep else None
             outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
             partner = HeldScan(index, scan, later)
+            self._hold(index, scan)
         if self.horizon is not None and not lookback:
             self.horizon.first_pair_seen()  # the drive's first run, even one with no pair
         return outcomes
 
-    def _with_own_yaw(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int, first: bool) -> RadarMeasurement:
+    def _hold(self, index: int, scan: RadarScan) -> None:
+        """Keep ``scan`` for the own-yaw spans that start there, while one may."""
+        if self.horizon is None or self.config.radar.own_yaw_span == 1:
+            return
+        self._held[index] = scan
+        for old in [k for k in self._held if k < index - self.config.radar.own_yaw_span]:
+            del self._held[old]
+
+    def _span_start_scan(self, index: int, partner: HeldScan) -> RadarScan | None:
+        """The scan the pair ending at ``index`` measures the radar's own
+        yaw from (:func:`~fdrio.radar.deskewed_yaw.span_start`): the partner,
+        a scan held, or one decoded from the files before the run; None
+        where there is none or it cannot be read."""
+        start = span_start(self.config.radar, index, partner.seq)
+        if start is None or start == partner.seq:
+            return partner.scan if start is not None else None
+        if start not in self._held and start in self._before:
+            decoded, _ = self.decode(self._before.pop(start))
+            if decoded is not None:
+                self._held[start] = decoded
+        return self._held.get(start)
+
+    def _with_own_yaw(self, measurement: RadarMeasurement, partner: HeldScan, later: RadarScan, index: int, first: bool) -> RadarMeasurement:
         """The gyro-turned ``measurement`` with the radar's own yaw beside it
         when it is useful and before the horizon; the drive's ``first`` pair,
         standing still, closes the horizon (a parked start learns its bias
@@ -240,11 +277,14 @@ class _Worker:
             self._first_pair_known = True
         if measurement.t > self.horizon.until:
             return measurement
-        return self._own_yaw_measured(measurement, earlier, later, index)
+        earlier = self._span_start_scan(index, partner)
+        return measurement if earlier is None else self._own_yaw_measured(measurement, earlier, later, index)
 
     def _own_yaw_measured(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:
+        """``measurement`` with the radar's own yaw from ``earlier`` (the
+        pair's first scan, or its span's: ``radar.own_yaw_span``) to ``later``."""
         try:
-            return self.own_yaw.measure(measurement, earlier, later, index)
+            return self.own_yaw.measure(measurement, earlier, later, index, self.gyro)
         except ValueError:  # a sweep without usable timing: the gyro-turned pair stands
             return measurement
 
@@ -283,7 +323,7 @@ def _measure_own_yaw(jobs: list[OwnYawJob]) -> list[tuple[int, RadarMeasurement]
 
 
 def measure_own_yaw(
-    reader: SequenceReader, config: FdrioConfig, resolution: float, jobs: list[OwnYawJob], *, workers: int = 1
+    reader: SequenceReader, config: FdrioConfig, resolution: float, jobs: list[OwnYawJob], gyro: GyroIntegral | None, *, workers: int = 1
 ) -> Iterator[list[tuple[int, RadarMeasurement]]]:
     """``fdrio run``'s second pass over a drive that started moving: the
     radar's own de-skewed yaw beside each job's gyro-turned measurement, for
@@ -296,12 +336,12 @@ def measure_own_yaw(
     decoded again, and only for the pairs measured."""
     chunks = [jobs[s : s + OWN_YAW_CHUNK] for s in range(0, len(jobs), OWN_YAW_CHUNK)]
     if workers <= 1 or len(chunks) <= 1:
-        worker = _Worker(reader, config, resolution, None)
+        worker = _Worker(reader, config, resolution, gyro)
         yield from (worker.measure_own_yaw(chunk) for chunk in chunks)
         return
     load_decoder_before_fork()
     with ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, None, None)
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_init_worker, initargs=(reader, config, resolution, gyro, None)
     ) as pool:
         yield from pool.map(_measure_own_yaw, chunks)
 
@@ -329,7 +369,8 @@ def register_sequence(
     otherwise wait out). Close the iterator when done with it (it stops
     the workers)."""
     indexed = list(enumerate(paths))
-    runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - MAX_LOOKBACK) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
+    back = max(MAX_LOOKBACK, config.radar.own_yaw_span if horizon is not None else 0)
+    runs = [(indexed[s : s + RUN_LENGTH], indexed[max(0, s - back) : s]) for s in range(0, len(indexed), RUN_LENGTH)]
     if workers <= 1:
         return _registered_here(_Worker(reader, config, resolution, gyro, horizon), runs, keep)
     started = _registered_in_pool((reader, config, resolution, gyro, horizon), runs, workers, keep)

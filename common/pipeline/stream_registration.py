@@ -6,7 +6,11 @@ process owns runs of ``run_length`` consecutive scans. A worker decodes (a
 replayed scan travels as its file stores it) and prepares each of its scans
 once and registers it against the previous one it holds; when a run starts
 on another worker, the scan before it is sent there too, as the partner of
-the run's first pair (one scan prepared twice per run). Only the small measurements come back. Why not prepare in the workers
+the run's first pair (one scan prepared twice per run). A pair that
+measures the radar's own yaw over ``radar.own_yaw_span`` scans reaches
+back to a scan that another worker may have had: its message then goes
+along with the pair's (:attr:`StreamTask.span_payload`), and the gyro
+samples cover the span. Only the small measurements come back. Why not prepare in the workers
 and register in the service: that hands every prepared image and spectrum
 (3 MB) back through a pipe and leaves the registration on one core.
 
@@ -32,10 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import RadarConfig
-from ..datasets.base import DatasetError
+from ..datasets.base import DatasetError, RadarScan
 from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
-from ..radar.deskewed_yaw import DeskewedYaw
+from ..radar.deskewed_yaw import DeskewedYaw, span_start
 from ..radar.odometry import RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
@@ -80,6 +84,10 @@ class StreamTask:
     #: a gyro-turned pair also measures the radar's own de-skewed yaw
     #: (:mod:`fdrio.radar.deskewed_yaw`): the fusion has not learned its bias yet
     own_yaw: bool = False
+    #: with ``radar.own_yaw_span`` above 1, the message of the scan its span
+    #: starts at, where another worker had it (empty: this worker holds it,
+    #: or there is none); the gyro samples then cover the span
+    span_payload: bytes = b""
 
 
 @dataclass(frozen=True)
@@ -110,6 +118,8 @@ class _WorkerState:
         self._odometry: dict[float, RadarOdometry] = {}
         self._own_yaw: dict[float, DeskewedYaw] = {}
         self.previous: HeldScan | None = None
+        #: the scans decoded lately by sequence number, where an own-yaw span may start
+        self._held: dict[int, RadarScan] = {}
 
     def odometry(self, resolution: float) -> RadarOdometry:
         if resolution not in self._odometry:
@@ -148,18 +158,47 @@ class _WorkerState:
                 self.previous = pairer.first(message.seq, scan)
         except ValueError as err:  # a well-formed message the front end cannot use
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, f"{Scan.SCHEMA} {message.seq}: {err}")
+        self._hold(message.seq, scan)
         if task.partner_only:
             return None
         if not paired:
             return StreamResult(task.dispatch, header, scan.timestamp, None, "")
         try:
             measurement = odometry.register(earlier, later, turn)
-            if task.own_yaw and turn is not None:
-                measurement = self.own_yaw(task.resolution).measure(measurement, previous.scan, scan, message.seq)
         except ValueError as err:
             return StreamResult(task.dispatch, header, None, None, str(err))
+        span_from = self._span_start_scan(task, message.seq, previous) if task.own_yaw and turn is not None else None
+        if span_from is not None:
+            try:
+                measurement = self.own_yaw(task.resolution).measure(measurement, span_from, scan, message.seq, gyro)
+            except ValueError:  # a sweep without usable timing: the gyro-turned pair stands (as offline)
+                pass
         self.previous = HeldScan(message.seq, scan, later)
         return StreamResult(task.dispatch, header, later.timestamp, measurement, "")
+
+
+    def _hold(self, seq: int, scan: RadarScan) -> None:
+        """Keep ``scan`` for the own-yaw spans that may start there."""
+        if self.config.own_yaw_span > 1:
+            self._held[seq] = scan
+            for old in [k for k in self._held if k < seq - self.config.own_yaw_span]:
+                del self._held[old]
+
+    def _span_start_scan(self, task: StreamTask, seq: int, previous: HeldScan) -> RadarScan | None:
+        """The scan the pair ending at ``seq`` measures the radar's own yaw
+        from (:func:`~fdrio.radar.deskewed_yaw.span_start`): the partner, a
+        scan held, or the one the task brings; None where there is none."""
+        start = span_start(self.config, seq, previous.seq)
+        if start is None or start == previous.seq:
+            return previous.scan if start is not None else None
+        if start not in self._held and task.span_payload:
+            try:
+                message = decode(task.span_payload)
+                if isinstance(message, Scan) and message.seq == start:
+                    self._held[start] = radar_scan_of(message, self.odometry(task.resolution).front_end.reach)
+            except (MessageError, DatasetError):  # the pair stands without it
+                pass
+        return self._held.get(start)
 
 
 #: cartesian resolution a worker warms its front end at before the run's own is
@@ -235,6 +274,9 @@ class StreamRegistrar:
         self._last_worker: int | None = None
         #: the newest dispatched scan without an error: (seq, payload, its gyro samples)
         self._partner: tuple[int, bytes, NDArray[np.float64], NDArray[np.float64]] | None = None
+        #: with ``radar.own_yaw_span`` above 1, the newest scans without an
+        #: error, where a span may start: seq -> (payload, time, the worker that had it)
+        self._recent: dict[int, tuple[bytes, float, int]] = {}
         self._done: dict[int, StreamResult] = {}
         self._next = 0
 
@@ -263,18 +305,39 @@ class StreamRegistrar:
         """Send one scan message (sequence number ``seq``) to its worker, with
         the gyro samples over ``span`` (its partner's and its own time) when
         there is a gyro; ``usable`` False for a message that carries an error;
-        ``own_yaw``: its pair also measures the radar's own de-skewed yaw."""
+        ``own_yaw``: its pair also measures the radar's own de-skewed yaw
+        (over ``radar.own_yaw_span`` scans: the samples then go back to the
+        span's first scan, and its message goes along where another worker had it)."""
         worker = (self._dispatched // self.run_length) % len(self._tasks)
         empty = np.zeros(0)
+        start = self._recent.get(seq - self.config.own_yaw_span) if own_yaw and self.config.own_yaw_span > 1 else None
+        span_payload = b"" if start is None or start[2] == worker else start[0]
+        if start is not None and span is not None:
+            span = (min(span[0], start[1]), span[1])
         imu_t, imu_wz = gyro.samples(*span) if gyro is not None and span is not None else (empty, empty)
         partner = self._partner
         if worker != self._last_worker and partner is not None and 0 < seq - partner[0] <= MAX_LOOKBACK:
             self._tasks[worker].put(StreamTask(-1, partner[1], resolution, partner[2], partner[3], partner_only=True))
-        self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz, own_yaw=own_yaw))
+        self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz, own_yaw=own_yaw, span_payload=span_payload))
         if usable:
             self._partner = (seq, payload, imu_t, imu_wz)
+            self._remember(seq, payload, span, worker)
         self._last_worker = worker
         self._dispatched += 1
+
+    def _remember(self, seq: int, payload: bytes, span: tuple[float, float] | None, worker: int) -> None:
+        """Keep a usable scan for the own-yaw spans that may start there
+        (``radar.own_yaw_span`` above 1), and forget the older ones."""
+        if self.config.own_yaw_span == 1 or span is None:
+            return
+        self._recent[seq] = (payload, span[1], worker)
+        for old in [k for k in self._recent if k < seq - self.config.own_yaw_span]:
+            del self._recent[old]
+
+    @property
+    def gyro_needed_from(self) -> float:
+        """The earliest time (s) an own-yaw span may still need gyro samples from (inf: none)."""
+        return min((t for _, t, _ in self._recent.values()), default=float("inf"))
 
     def ready(self, timeout: float = 0.0) -> list[StreamResult]:
         """The results that are next in dispatch order (waiting up to

@@ -39,6 +39,17 @@ land near the top, so its trials run on the half-size search images
 full-size one centred there ends within a thousandth of a degree of where
 it would from the true turn (``tests/test_radar_motion.py``).
 
+Why over a span (``radar.own_yaw_span``): what leans a measured turn is
+mostly fixed per registration, not per second (what the de-skew leaves of
+the distortion, and the beam's arcs, whose bearings turn between the two
+scans: README, "Presets"). Measured from the scan eight back, two seconds
+at 4 Hz, the same lean is spread over eight times the time, and the pair
+takes the gyro's rate corrected by what the radar and the gyro disagree by
+over the span, which is the bias alone. The span's search starts from the
+gyro's turn over it, off by eight times the pair's share of the bias, so
+its first parabola often lands outside and the angle search runs around
+the gyro's turn instead (:meth:`~fdrio.radar.odometry.RadarFrontEnd.refine_angle`).
+
 Doppler: both scans carry their sensor's Doppler constant, which the
 de-skew undoes with the motion (:mod:`fdrio.radar.motion`).
 
@@ -57,6 +68,7 @@ import numpy as np
 
 from ..config import RadarConfig
 from ..datasets.base import RadarScan
+from ..fusion.gyro import GyroIntegral
 from .motion import Deskewer, SweepTiming, Velocity
 from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement
 
@@ -111,16 +123,59 @@ class DeskewedYaw:
             angle, _ = self.front_end.refine_angle(first, second, around)
         return float(angle)
 
-    def measure(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:
-        """``measurement``, a gyro-turned pair from ``earlier`` to ``later``
-        (the scan numbered ``index``; its turn is the gyro's), with the
-        radar's own yaw rate beside it (``own_wz``) where the configuration
-        asks for it (``radar.own_yaw_every``, ``radar.own_yaw_max_rate``); a
-        rejected pair, one the radar rotated itself, or one not asked for, is
-        returned as it is."""
-        if not own_yaw_wanted(self.front_end.config, measurement, index):
+    def measure(
+        self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int, gyro: GyroIntegral | None = None
+    ) -> RadarMeasurement:
+        """``measurement``, a gyro-turned pair ending at ``later`` (the scan
+        numbered ``index``; its turn is the gyro's), with the radar's own yaw
+        rate beside it (``own_wz``) where the configuration asks for it
+        (``radar.own_yaw_every``, ``radar.own_yaw_max_rate``); a rejected
+        pair, one the radar rotated itself, or one not asked for, is returned
+        as it is.
+
+        ``earlier``: the pair's first scan, or with ``radar.own_yaw_span``
+        above 1 the scan that many back (:func:`span_start`), with the
+        ``gyro`` that turns from it to ``later``. The turn is
+        measured over that span, de-skewed at the pair's velocity (both scans
+        at one velocity: what leans a pair is the difference between the two
+        scans' de-skew errors, see :class:`~fdrio.radar.odometry.RadarOdometry`),
+        and the pair's rate is its gyro rate corrected by what the radar and
+        the gyro disagree by over the span: the gyro's bias is all they
+        disagree by, and the span's own turn, which the pair's need not share
+        on a curving road, drops out. A span the gyro does not cover, or
+        that turns faster than ``radar.own_yaw_max_rate``, is not measured."""
+        config = self.front_end.config
+        if not own_yaw_wanted(config, measurement, index):
             return measurement
-        dt = measurement.t - measurement.t_prev
         turn = measurement.registration.dyaw
-        angle = self.turn(earlier, later, (measurement.vx, measurement.vy, turn / dt), turn)
-        return dataclasses.replace(measurement, own_wz=angle / dt)
+        around: float | None = turn
+        span_dt = measurement.t - measurement.t_prev
+        if config.own_yaw_span > 1:
+            around, span_dt = span_turn(config, measurement, earlier.timestamp, gyro), measurement.t - earlier.timestamp
+        if around is None:
+            return measurement
+        angle = self.turn(earlier, later, (measurement.vx, measurement.vy, around / span_dt), around)
+        own_wz = turn / (measurement.t - measurement.t_prev) + (angle - around) / span_dt
+        return dataclasses.replace(measurement, own_wz=own_wz)
+
+
+def span_turn(config: RadarConfig, measurement: RadarMeasurement, start: float, gyro: GyroIntegral | None) -> float | None:
+    """The gyro's turn (rad) from ``start`` (s, the span's first scan) to
+    the end of the pair of ``measurement``, where the span may measure the
+    radar's own yaw: None where the gyro does not cover it, or it turns
+    faster than ``radar.own_yaw_max_rate`` (a curve: see ``own_yaw_wanted``)."""
+    turn = gyro.turn(start, measurement.t) if gyro is not None else None
+    if turn is None or abs(turn) >= config.own_yaw_max_rate * (measurement.t - start):
+        return None
+    return turn
+
+
+def span_start(config: RadarConfig, index: int, partner: int) -> int | None:
+    """The scan (by index, or sequence number in a stream) that the pair
+    ending at scan ``index``, whose partner is ``partner``, measures the
+    radar's own yaw from (``radar.own_yaw_span``): the partner for a span of
+    one, else the scan that many back (None before the first)."""
+    if config.own_yaw_span == 1:
+        return partner
+    start = index - config.own_yaw_span
+    return start if start >= 0 else None
