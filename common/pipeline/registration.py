@@ -251,8 +251,10 @@ class _Worker:
         a scan held, or one decoded from the files before the run; None
         where there is none or it cannot be read."""
         start = span_start(self.config.radar, index, partner.seq)
-        if start is None or start == partner.seq:
-            return partner.scan if start is not None else None
+        if start is None:
+            return None
+        if start == partner.seq:
+            return partner.scan
         if start not in self._held and start in self._before:
             decoded, _ = self.decode(self._before.pop(start))
             if decoded is not None:

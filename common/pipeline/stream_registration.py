@@ -189,8 +189,10 @@ class _WorkerState:
         from (:func:`~fdrio.radar.deskewed_yaw.span_start`): the partner, a
         scan held, or the one the task brings; None where there is none."""
         start = span_start(self.config, seq, previous.seq)
-        if start is None or start == previous.seq:
-            return previous.scan if start is not None else None
+        if start is None:
+            return None
+        if start == previous.seq:
+            return previous.scan
         if start not in self._held and task.span_payload:
             try:
                 message = decode(task.span_payload)
