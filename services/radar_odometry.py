@@ -12,7 +12,8 @@ the rotation itself. Until the fusion says a stop has taught it the gyro bias
 (its status's ``bias_learned``, with ``kalman.radar_yaw_until_stop``), the
 gyro-turned pairs ``radar.own_yaw_every`` and ``radar.own_yaw_max_rate``
 choose also measure the radar's own de-skewed yaw, which the fusion wants
-meanwhile (:mod:`fdrio.radar.deskewed_yaw`); the fusion says so only after
+meanwhile (:mod:`fdrio.radar.deskewed_yaw`), from the scan
+``radar.own_yaw_span`` back (the gyro samples are kept back to it); the fusion says so only after
 fusing every pair before, so none it wants goes without. Every scan gets an
 ``odom/radar`` message: a measurement,
 or an explicit "none" (first scan, unreadable scan), so the fusion service
@@ -39,7 +40,8 @@ from fdrio.pipeline.stream_registration import StreamRegistrar, StreamResult
 
 #: live mode: longest wait (s) of a scan for the IMU sample after it
 GYRO_WAIT_S = 0.1
-#: gyro samples kept before the newest scan's partner, seconds
+#: gyro samples kept before the newest scan's partner, seconds (and back to
+#: the first scan of any own-yaw span that may still be measured)
 GYRO_KEEP_S = 2.0
 #: live mode: scans held or registering at once (one registering, the next
 #: waiting for its gyro samples); newer scans replace each other until there is room
