@@ -67,13 +67,31 @@ def default_sigterm() -> None:
     pool's exit waits for the worker: a fresh-clone test run hung so in the
     simulator's pool, after a test had run ``ray.init`` in-process (Ray's
     driver installs its own SIGTERM handler). Use it as, or in, a pool's
-    ``initializer``."""
+    ``initializer``. It also unblocks SIGTERM, which :func:`fork_pool`
+    blocks while it forks."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
 
 
 def fork_pool(workers: int) -> multiprocessing.pool.Pool:
-    """A pool of ``workers`` forked processes that SIGTERM ends (see :func:`default_sigterm`)."""
-    return multiprocessing.get_context("fork").Pool(workers, initializer=default_sigterm)
+    """A pool of ``workers`` forked processes that SIGTERM ends (see :func:`default_sigterm`).
+
+    SIGTERM is blocked in this thread while the pool forks, so each worker
+    starts with it blocked: one sent before a worker's initializer has run
+    (a worker slow to start, which the pool ends as soon as its tasks are
+    done) waits for the initializer and then ends the worker, instead of
+    meeting the parent's handler and leaving the worker waiting on the task
+    queue's lock, and the pool's exit waiting on the worker. A fresh-clone
+    test run of 2026-12-25 hung so in
+    ``test_pool_workers_end_on_sigterm_whatever_handler_their_parent_installed``
+    (the worker, seen with gdb, blocked in the pool's ``get`` after its
+    initializer). A SIGTERM for this process meanwhile is delivered when
+    the mask is restored."""
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        return multiprocessing.get_context("fork").Pool(workers, initializer=default_sigterm)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def exit_with_parent(parent_pid: int | None = None, sig: int = signal.SIGKILL) -> None:

@@ -5,6 +5,7 @@ logger's file-level care (never overwrite, sync)."""
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -26,7 +27,7 @@ from fdrio.pipeline.gaps import SequenceGaps
 from fdrio.radar.odometry import RadarMeasurement, Registration
 from fdrio.services.fusion import matched_event
 from fdrio.services.launcher import log_files
-from fdrio.supervise import RestartPolicy, Supervisor, descendants, fork_pool
+from fdrio.supervise import RestartPolicy, Supervisor, default_sigterm, descendants, fork_pool
 from reliability_helpers import hub_on_free_port
 
 POOL_SCRIPT = """
@@ -112,9 +113,36 @@ def test_pool_workers_end_on_sigterm_whatever_handler_their_parent_installed() -
     try:
         with fork_pool(2) as pool:
             handlers = pool.map(signal.getsignal, [signal.SIGTERM] * 4)
+            masks = pool.starmap(signal.pthread_sigmask, [(signal.SIG_BLOCK, [])] * 4)
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert handlers == [signal.SIG_DFL] * 4 and flagged == []
+    # the workers forked with SIGTERM blocked (so that one sent before their
+    # initializer waits for it) and unblocked it there; the parent has it back
+    assert all(signal.SIGTERM not in mask for mask in masks)
+    assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+
+
+def test_a_pool_worker_sent_sigterm_before_its_initializer_still_ends() -> None:
+    """A SIGTERM that reaches a fork_pool worker before its initializer has
+    run (here: sent to a worker forked with the parent's flag-setting
+    handler, while SIGTERM is blocked as fork_pool blocks it) waits for the
+    initializer and then ends the worker."""
+    flagged: list[int] = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: flagged.append(signum))
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        pid = os.fork()
+        if pid == 0:  # the worker, before its initializer: the parent's handler, SIGTERM blocked
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)  # the signal waits
+            default_sigterm()  # the initializer: ends here
+            os._exit(3)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        signal.signal(signal.SIGTERM, previous)
+    _, status = os.waitpid(pid, 0)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM and flagged == []
 
 
 def test_supervisor_restarts_a_failure_and_leaves_a_finished_process_alone(tmp_path: Path) -> None:
