@@ -22,10 +22,10 @@ from ..datasets.constants import RadarGeometry
 from ..datasets import constants
 from ..fusion.gyro import GyroIntegral
 from ..geometry import interpolate_poses
+from ..radar.deskewed_yaw import span_start, span_turn
 from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
-from ..radar.deskewed_yaw import span_start, span_turn
 from .registration import OwnYawHorizon, measure_own_yaw, own_yaw_useful, register_sequence
 
 _DEFAULT_GEOMETRY: dict[str, RadarGeometry] = {

@@ -46,9 +46,10 @@ from ..config import FdrioConfig
 from ..datasets.base import DatasetError, RadarScan, SequenceReader
 from ..datasets.png import load_decoder_before_fork
 from ..fusion.gyro import GyroIntegral
-from ..radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted, span_start
+from ..radar.deskewed_yaw import DeskewedYaw, own_yaw_wanted
 from ..radar.odometry import PreparedScan, RadarMeasurement, RadarOdometry
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
+from .span_scans import RecentScans, span_first_scan
 from ..supervise import default_sigterm, exit_with_parent
 
 #: scans per run handed to a worker: the seam's duplicate decode costs 1/RUN_LENGTH
@@ -160,9 +161,10 @@ class _Worker:
         self._first_pair_known = False
         #: the rotation parts are made per scan only where a pair may need them
         self.pairer = ScanPairer(self.odometry.front_end, rotation=not (config.radar.gyro_prior and gyro is not None))
-        #: the current run's decoded scans by index (the last ``radar.own_yaw_span``),
-        #: and the files of the scans before it: where a span's first scan comes from
-        self._held: dict[int, RadarScan] = {}
+        #: the current run's decoded scans (the last ``radar.own_yaw_span``,
+        #: where the own yaw is measured), and the files of the scans before
+        #: it: where a span's first scan comes from
+        self._held: RecentScans[RadarScan] = RecentScans(1)
         self._before: dict[int, Path] = {}
 
     @functools.cached_property
@@ -195,11 +197,12 @@ class _Worker:
         before it (newest last), where its first scan's partner may be
         (the last ``MAX_LOOKBACK``) and its first pairs' own-yaw spans start."""
         partner: HeldScan | None = None
-        self._held, self._before = {}, dict(lookback)
+        self._held = RecentScans(self.config.radar.own_yaw_span if self.horizon is not None else 1)
+        self._before = dict(lookback)
         for index, path in reversed(lookback[-MAX_LOOKBACK:]):
             partner, _ = self._first(index, path)
             if partner is not None:
-                self._hold(partner.seq, partner.scan)
+                self._held.keep(partner.seq, partner.scan)
                 break
         outcomes = []
         for index, path in run:
@@ -209,7 +212,7 @@ class _Worker:
                 outcomes.append(ScanOutcome(index, held.scan.timestamp if held else None, None, error, time.perf_counter() - start, 0.0))
                 partner = held or partner
                 if held is not None:
-                    self._hold(index, held.scan)
+                    self._held.keep(index, held.scan)
                 continue
             scan, error = self.decode(path)
             if scan is None:
@@ -232,34 +235,14 @@ class _Worker:
             kept = (earlier, later) if index == keep else None
             outcomes.append(ScanOutcome(index, later.timestamp, measurement, "", load, time.perf_counter() - start - load, kept))
             partner = HeldScan(index, scan, later)
-            self._hold(index, scan)
+            self._held.keep(index, scan)
         if self.horizon is not None and not lookback:
             self.horizon.first_pair_seen()  # the drive's first run, even one with no pair
         return outcomes
 
-    def _hold(self, index: int, scan: RadarScan) -> None:
-        """Keep ``scan`` for the own-yaw spans that start there, while one may."""
-        if self.horizon is None or self.config.radar.own_yaw_span == 1:
-            return
-        self._held[index] = scan
-        for old in [k for k in self._held if k < index - self.config.radar.own_yaw_span]:
-            del self._held[old]
-
-    def _span_start_scan(self, index: int, partner: HeldScan) -> RadarScan | None:
-        """The scan the pair ending at ``index`` measures the radar's own
-        yaw from (:func:`~fdrio.radar.deskewed_yaw.span_start`): the partner,
-        a scan held, or one decoded from the files before the run; None
-        where there is none or it cannot be read."""
-        start = span_start(self.config.radar, index, partner.seq)
-        if start is None:
-            return None
-        if start == partner.seq:
-            return partner.scan
-        if start not in self._held and start in self._before:
-            decoded, _ = self.decode(self._before.pop(start))
-            if decoded is not None:
-                self._held[start] = decoded
-        return self._held.get(start)
+    def _before_the_run(self, index: int) -> RadarScan | None:
+        """Scan ``index`` of the files before the run, decoded (None: not there, or unreadable)."""
+        return self.decode(self._before[index])[0] if index in self._before else None
 
     def _with_own_yaw(self, measurement: RadarMeasurement, partner: HeldScan, later: RadarScan, index: int, first: bool) -> RadarMeasurement:
         """The gyro-turned ``measurement`` with the radar's own yaw beside it
@@ -279,7 +262,7 @@ class _Worker:
             self._first_pair_known = True
         if measurement.t > self.horizon.until:
             return measurement
-        earlier = self._span_start_scan(index, partner)
+        earlier = span_first_scan(self.config.radar, index, partner, self._held, self._before_the_run)
         return measurement if earlier is None else self._own_yaw_measured(measurement, earlier, later, index)
 
     def _own_yaw_measured(self, measurement: RadarMeasurement, earlier: RadarScan, later: RadarScan, index: int) -> RadarMeasurement:

@@ -39,11 +39,12 @@ from ..config import RadarConfig
 from ..datasets.base import DatasetError, RadarScan
 from ..fusion.gyro import GyroIntegral
 from ..messages import MessageError, Scan, decode
-from ..radar.deskewed_yaw import DeskewedYaw, span_start
+from ..radar.deskewed_yaw import DeskewedYaw
 from ..radar.odometry import RadarMeasurement, RadarOdometry
 from ..supervise import exit_with_parent
 from .pairing import HEADING_BLOCK, HeldScan, ScanPairer
 from .registration import MAX_LOOKBACK
+from .span_scans import RecentScans, span_first_scan
 from .scan_messages import radar_scan_of
 
 #: scans per run in a stream: short, because a run's results wait for the
@@ -119,7 +120,7 @@ class _WorkerState:
         self._own_yaw: dict[float, DeskewedYaw] = {}
         self.previous: HeldScan | None = None
         #: the scans decoded lately by sequence number, where an own-yaw span may start
-        self._held: dict[int, RadarScan] = {}
+        self._held: RecentScans[RadarScan] = RecentScans(config.own_yaw_span)
 
     def odometry(self, resolution: float) -> RadarOdometry:
         if resolution not in self._odometry:
@@ -158,7 +159,7 @@ class _WorkerState:
                 self.previous = pairer.first(message.seq, scan)
         except ValueError as err:  # a well-formed message the front end cannot use
             return None if task.partner_only else StreamResult(task.dispatch, header, None, None, f"{Scan.SCHEMA} {message.seq}: {err}")
-        self._hold(message.seq, scan)
+        self._held.keep(message.seq, scan)
         if task.partner_only:
             return None
         if not paired:
@@ -167,7 +168,9 @@ class _WorkerState:
             measurement = odometry.register(earlier, later, turn)
         except ValueError as err:
             return StreamResult(task.dispatch, header, None, None, str(err))
-        span_from = self._span_start_scan(task, message.seq, previous) if task.own_yaw and turn is not None else None
+        span_from = None
+        if task.own_yaw and turn is not None:
+            span_from = span_first_scan(self.config, message.seq, previous, self._held, lambda start: self._brought(task, start))
         if span_from is not None:
             try:
                 measurement = self.own_yaw(task.resolution).measure(measurement, span_from, scan, message.seq, gyro)
@@ -177,30 +180,18 @@ class _WorkerState:
         return StreamResult(task.dispatch, header, later.timestamp, measurement, "")
 
 
-    def _hold(self, seq: int, scan: RadarScan) -> None:
-        """Keep ``scan`` for the own-yaw spans that may start there."""
-        if self.config.own_yaw_span > 1:
-            self._held[seq] = scan
-            for old in [k for k in self._held if k < seq - self.config.own_yaw_span]:
-                del self._held[old]
-
-    def _span_start_scan(self, task: StreamTask, seq: int, previous: HeldScan) -> RadarScan | None:
-        """The scan the pair ending at ``seq`` measures the radar's own yaw
-        from (:func:`~fdrio.radar.deskewed_yaw.span_start`): the partner, a
-        scan held, or the one the task brings; None where there is none."""
-        start = span_start(self.config, seq, previous.seq)
-        if start is None:
+    def _brought(self, task: StreamTask, seq: int) -> RadarScan | None:
+        """Scan ``seq`` from the message the task brings (:attr:`StreamTask.span_payload`;
+        None: none, another scan's, or one that does not decode: the pair stands without it)."""
+        if not task.span_payload:
             return None
-        if start == previous.seq:
-            return previous.scan
-        if start not in self._held and task.span_payload:
-            try:
-                message = decode(task.span_payload)
-                if isinstance(message, Scan) and message.seq == start:
-                    self._held[start] = radar_scan_of(message, self.odometry(task.resolution).front_end.reach)
-            except (MessageError, DatasetError):  # the pair stands without it
-                pass
-        return self._held.get(start)
+        try:
+            message = decode(task.span_payload)
+            if isinstance(message, Scan) and message.seq == seq:
+                return radar_scan_of(message, self.odometry(task.resolution).front_end.reach)
+        except (MessageError, DatasetError):
+            pass
+        return None
 
 
 #: cartesian resolution a worker warms its front end at before the run's own is
@@ -278,7 +269,7 @@ class StreamRegistrar:
         self._partner: tuple[int, bytes, NDArray[np.float64], NDArray[np.float64]] | None = None
         #: with ``radar.own_yaw_span`` above 1, the newest scans without an
         #: error, where a span may start: seq -> (payload, time, the worker that had it)
-        self._recent: dict[int, tuple[bytes, float, int]] = {}
+        self._recent: RecentScans[tuple[bytes, float, int]] = RecentScans(config.own_yaw_span)
         self._done: dict[int, StreamResult] = {}
         self._next = 0
 
@@ -312,7 +303,7 @@ class StreamRegistrar:
         span's first scan, and its message goes along where another worker had it)."""
         worker = (self._dispatched // self.run_length) % len(self._tasks)
         empty = np.zeros(0)
-        start = self._recent.get(seq - self.config.own_yaw_span) if own_yaw and self.config.own_yaw_span > 1 else None
+        start = self._recent.get(seq - self.config.own_yaw_span) if own_yaw else None  # none kept for a span of one
         span_payload = b"" if start is None or start[2] == worker else start[0]
         if start is not None and span is not None:
             span = (min(span[0], start[1]), span[1])
@@ -323,18 +314,10 @@ class StreamRegistrar:
         self._tasks[worker].put(StreamTask(self._dispatched, payload, resolution, imu_t, imu_wz, own_yaw=own_yaw, span_payload=span_payload))
         if usable:
             self._partner = (seq, payload, imu_t, imu_wz)
-            self._remember(seq, payload, span, worker)
+            if span is not None:  # where an own-yaw span may start (kept only for spans above one)
+                self._recent.keep(seq, (payload, span[1], worker))
         self._last_worker = worker
         self._dispatched += 1
-
-    def _remember(self, seq: int, payload: bytes, span: tuple[float, float] | None, worker: int) -> None:
-        """Keep a usable scan for the own-yaw spans that may start there
-        (``radar.own_yaw_span`` above 1), and forget the older ones."""
-        if self.config.own_yaw_span == 1 or span is None:
-            return
-        self._recent[seq] = (payload, span[1], worker)
-        for old in [k for k in self._recent if k < seq - self.config.own_yaw_span]:
-            del self._recent[old]
 
     @property
     def gyro_needed_from(self) -> float:
