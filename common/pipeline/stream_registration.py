@@ -2,7 +2,10 @@
 
 The streaming counterpart of :mod:`fdrio.pipeline.registration`, for the
 radar odometry service: scans arrive one by one as messages, and each worker
-process owns runs of ``run_length`` consecutive scans. A worker decodes (a
+process owns runs of ``run_length`` consecutive sequence numbers (whole
+heading blocks, whatever scans were lost before: a restarted service or a
+live stream that dropped scans renders each block as offline does, from the
+block's first scan it has on). A worker decodes (a
 replayed scan travels as its file stores it) and prepares each of its scans
 once and registers it against the previous one it holds; when a run starts
 on another worker, the scan before it is sent there too, as the partner of
@@ -301,7 +304,7 @@ class StreamRegistrar:
         ``own_yaw``: its pair also measures the radar's own de-skewed yaw
         (over ``radar.own_yaw_span`` scans: the samples then go back to the
         span's first scan, and its message goes along where another worker had it)."""
-        worker = (self._dispatched // self.run_length) % len(self._tasks)
+        worker = (seq // self.run_length) % len(self._tasks)
         empty = np.zeros(0)
         start = self._recent.get(seq - self.config.own_yaw_span) if own_yaw else None  # none kept for a span of one
         span_payload = b"" if start is None or start[2] == worker else start[0]
