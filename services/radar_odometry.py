@@ -162,7 +162,11 @@ class _Loop:
         self.arrivals: dict[int, float] = {}
         #: time of the newest dispatched usable scan: the next pair's partner
         self.partner_t: float | None = None
+        #: the last scan answered
         self.last_seq = -1
+        #: the newest scan taken in (answered, registering or waiting): one
+        #: at or before it is a resend, see :meth:`_take_scan`
+        self.newest_seq = -1
         self.dropped = 0
         self.rejected = 0
         self.eos = False
@@ -175,6 +179,7 @@ class _Loop:
             self._take((self.bus.keys.init, init))
         if (answered := self.bus.recall_message(self.bus.keys.odom_radar)) is not None:
             self.last_seq = answered.seq  # scans up to it were answered by the previous life
+            self.newest_seq = max(self.newest_seq, answered.seq)
             self.bus.stats.set("in", answered.seq + 1)
         for eos in self.bus.recall_all(self.bus.keys.eos) if self.init is not None else ():
             self._take((self.bus.keys.eos, eos))  # the replay may have ended meanwhile
@@ -232,8 +237,7 @@ class _Loop:
                 self.gyro_pending[1].extend(m.wz for m in samples)
             self.imu_seen = max(self.imu_seen, message.seq)
         elif isinstance(message, Scan):
-            self.bus.stats.add("in")
-            self.waiting.append(_Waiting(message.seq, message.t, message.imu_before, payload, not message.error, time.monotonic()))
+            self._take_scan(message, payload)
         elif isinstance(message, Init) and self.init is None:
             self.init = message
             self.registrar.warm_up(message.resolution)
@@ -242,6 +246,20 @@ class _Loop:
             self.eos = True
             self.sent_by_replay = message.counts.get("scan")
         return True
+
+    def _take_scan(self, message: Scan, payload: bytes) -> None:
+        """Hold a new scan for dispatch; skip one resent by a restarted replay
+        (it resumes after the newest scan the bus's memory has, which may lag
+        what this service took in). Why before dispatch, not when its answer
+        comes: registered again, a resent scan would become its worker's
+        previous scan, rendered unturned, and the next pair would no longer
+        measure what offline measures (:mod:`fdrio.pipeline.pairing`)."""
+        if message.seq <= self.newest_seq:
+            self.bus.stats.add("duplicate")
+            return
+        self.newest_seq = message.seq
+        self.bus.stats.add("in")
+        self.waiting.append(_Waiting(message.seq, message.t, message.imu_before, payload, not message.error, time.monotonic()))
 
     def _covered(self, scan: _Waiting) -> bool:
         """Whether the gyro samples the scan's pair needs are in (or never will be)."""
@@ -285,7 +303,7 @@ class _Loop:
                 continue
             seq = result.header[0]
             arrived = self.arrivals.pop(seq, time.monotonic())
-            if seq <= self.last_seq:  # resent by a restarted replay: answered already
+            if seq <= self.last_seq:  # answered by the previous life (the bus's memory answered after this scan came)
                 self.bus.stats.add("duplicate")
                 continue
             if seq > self.last_seq + 1:

@@ -296,6 +296,49 @@ def test_fusion_counts_a_malformed_message_and_carries_on(hub, config_path: Path
     assert code == [0]
 
 
+def _scan_message(k: int, rng: np.random.Generator) -> m.Scan:
+    """Scan ``k`` of the arc, as the replay sends a decoded sweep."""
+    scan = _scan(k, rng.uniform(-20, 20, (30, 2)), rng, 0.0596, -0.31)
+    return m.Scan(
+        k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times,
+        scan.range_resolution, scan.range_offset,
+    )
+
+
+def test_radar_odometry_skips_scans_a_restarted_replay_resends_and_pairs_the_next_with_its_true_predecessor(hub, config_path: Path) -> None:
+    # a restarted replay resumes after the newest scan the bus's memory has,
+    # which may lag what the odometry took in: scans 1 and 2 come again
+    port, bus = hub
+    box = bus.inbox(bus.keys.eos, bus.keys.odom_radar)
+    config = load_config(config_path)
+    config.stream.workers = 1
+    thread, stop, code = _serve(radar_odometry.run, config, port)
+    try:
+        bus.wait_for(["radar_odometry"], timeout=30)
+        bus.publisher(bus.keys.init, control=True).put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, 5, 0))
+        scans = bus.publisher(bus.keys.scan)
+        rng = np.random.default_rng(0)
+        sent = {k: _scan_message(k, rng) for k in range(5)}
+        for k in (0, 1, 2, 3, 1, 2, 4):
+            scans.put(sent[k])
+        bus.publisher(bus.keys.eos, control=True).put(m.Eos(0, 0.0, "replay", {"scan": 5, "imu": 0}))
+        answers, done = [], None
+        while done is None and (item := box.get(60)) is not None:
+            message = m.decode(item[1])
+            if isinstance(message, m.OdomRadar):
+                answers.append(message)
+            elif isinstance(message, m.Eos) and message.source == "radar_odometry":
+                done = message
+        assert done is not None, f"no end of stream from the odometry; answers {[a.seq for a in answers]}"
+    finally:
+        stop.set()
+        thread.join(30)
+    assert code == [0]
+    assert [a.seq for a in answers] == [0, 1, 2, 3, 4]  # each answered once
+    # scan 4 was registered against scan 3, not against the resent scan 2
+    assert answers[4].kind == "measurement" and answers[4].t_prev == sent[3].t
+
+
 def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config_path: Path) -> None:
     port, bus = hub
     box = bus.inbox(bus.keys.eos, bus.keys.odom_radar)
@@ -309,13 +352,9 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
         control.put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, 2, 0))
         rng = np.random.default_rng(0)
         for k in range(2):
-            scan = _scan(k, rng.uniform(-20, 20, (30, 2)), rng, 0.0596, -0.31)
             if k == 1:
                 scans.put_bytes(b"\x81\xa6schema\xa9fdrio.Bad")
-            scans.put(m.Scan(
-                k, scan.timestamp, scan.timestamp, 0, scan.power, scan.azimuths, scan.azimuth_times,
-                scan.range_resolution, scan.range_offset,
-            ))
+            scans.put(_scan_message(k, rng))
         bus.publisher(bus.keys.eos, control=True).put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
         done = _eos_of(box, "radar_odometry", timeout=60)
         assert done.counts == {"odom": 2, "dropped": 0, "rejected": 1}
