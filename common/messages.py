@@ -41,8 +41,9 @@ from numpy.typing import NDArray
 #: version 4 ``OdomRadar.rotation_source``; version 5 ``Scan.encoded``, ``Scan.encoding``;
 #: version 6 the batch, :data:`BATCH_SCHEMA`; version 7 ``State.gyro_bias_variance``;
 #: version 8 ``OdomRadar.own_yaw``, ``OdomRadar.own_wz``, ``State.bias_learned``;
-#: version 9 ``Scan.doppler_beta``)
-SCHEMA_VERSION = 9
+#: version 9 ``Scan.doppler_beta``; version 10 ``State.imu_lost``,
+#: ``State.scans_lost``, ``State.radar_gap_ms``)
+SCHEMA_VERSION = 10
 #: the oldest version this build still reads: version 2 only added fields
 #: (``State.covariance``, ``State.gyro_bias``), which a version-1 message lacks
 #: and gets as their defaults, so run logs written before still read back
@@ -261,6 +262,16 @@ class State(Message):
     #: restarted fusion goes on without wanting the radar's own yaw (the
     #: odometry reads the same from the fusion's status, ``bias_learned``)
     bias_learned: bool = field(default=False, metadata={"since": 8})
+    #: what the fusion had counted lost by this event (its status's counts
+    #: of the same names; -1: a message older than version 10). Why here and
+    #: not only in the status, which comes once a second: a fusion killed
+    #: after counting a gap and before its next status came back with the
+    #: older status's counts (a kill test run: 50 IMU samples neither fused
+    #: nor counted lost); resumed from the state, the counts are those of
+    #: the event it goes on from
+    imu_lost: int = field(default=-1, metadata={"since": 10})
+    scans_lost: int = field(default=-1, metadata={"since": 10})
+    radar_gap_ms: int = field(default=-1, metadata={"since": 10})
 
     def check(self) -> None:
         if self.state.shape != (5,):

@@ -49,15 +49,17 @@ class _Publisher:
         # added in step, so both flush at the same events
         self._states, self._poses = Batcher(self.state), Batcher(self.pose)
 
-    def put(self, fused: FusedState | None, kf: FusionFilter | None, imu: SequenceGaps, radar: SequenceGaps) -> None:
+    def put(self, fused: FusedState | None, kf: FusionFilter | None, imu: SequenceGaps, radar: SequenceGaps, counts: dict[str, int]) -> None:
         """``kf``: the filter right after the event, for the state's covariance and gyro bias;
-        ``imu``, ``radar``: how far each stream has been fused (for a restart)."""
+        ``imu``, ``radar``: how far each stream has been fused, and ``counts``
+        the service's counters, with what it lost so far (for a restart)."""
         if fused is None:
             return
         covariance, bias, variance = (kf.covariance, kf.gyro_bias, kf.gyro_bias_variance) if kf is not None else (np.zeros((0, 0)), 0.0, 0.0)
         self._states.add(State(
             self._states.next_seq, fused.t, fused.state, fused.source, covariance, bias,
             imu.last_seq, radar.last_seq, radar.last_t or 0.0, variance, kf is not None and kf.bias_learned,
+            *(counts.get(name, 0) for name in LOSS_COUNTS),
         ))
         self._poses.add(Pose(self._poses.next_seq, fused.t, *fused.pose, fused.source))
 
@@ -66,6 +68,8 @@ class _Publisher:
         self._poses.flush()
 
 
+#: the counters a state carries (:class:`fdrio.messages.State`'s fields of these names, in this order)
+LOSS_COUNTS = ("imu_lost", "scans_lost", "radar_gap_ms")
 #: the services whose end-of-stream markers end the fusion's input
 UPSTREAM = frozenset({"replay", "radar_odometry"})
 #: seconds between two tries to join a run whose data arrive without an init
@@ -115,9 +119,13 @@ class _Fuser:
     def resume(self, init: Init, state: State, pose: Pose, next_seq: int, status: Status | None) -> None:
         """Go on where this service's previous life stopped: from the state
         and pose it published for one event (:func:`matched_event`; the pose's
-        time, should they differ), numbering on from ``next_seq``, with its counters."""
+        time, should they differ), numbering on from ``next_seq``, with its
+        counters (those of losses as the state has them)."""
         for name, value in (status.counts if status is not None else {}).items():
             self.stats.set(name, value)
+        for name in LOSS_COUNTS:
+            if (value := getattr(state, name)) >= 0:  # the state's, newer than the status's
+                self.stats.set(name, value)
         self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
         covariance = state.covariance if state.covariance.shape == (5, 5) else None
         self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance, state.gyro_bias, state.gyro_bias_variance,
@@ -172,7 +180,7 @@ class _Fuser:
                 fused = self.fusion.on_imu(event)
             else:
                 fused = self.fusion.on_radar(message.t, measurement_from(message))
-            self.out.put(fused, self.fusion.filter, self.imu, self.radar)
+            self.out.put(fused, self.fusion.filter, self.imu, self.radar, self.stats.counts)
         self.out.flush()
         self.stats.set("out", self.out.pose.sent)
         self.stats.set("forced", self.order.forced)

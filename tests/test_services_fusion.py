@@ -4,11 +4,12 @@ And its output: what it fused at once leaves in bounded batches."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from fdrio.bus import BATCH_MOST, Publisher, ServiceStats
 from fdrio.config import FdrioConfig
-from fdrio.messages import Imu, Init, Keys, OdomRadar, Pose, decode_all, encode, encode_batch
+from fdrio.messages import Imu, Init, Keys, OdomRadar, Pose, Status, decode_all, encode, encode_batch
 from fdrio.pipeline.ordering import EventOrder, measurement_from
 from fdrio.services.fusion import _Fuser, _Publisher
 
@@ -139,3 +140,29 @@ def test_the_fusion_sends_what_it_fused_at_once_as_bounded_batches_with_the_same
     assert batched == one_by_one  # the same events, fused the same
     states = [s for p in batched_bus.wires[batched_bus.keys.state].payloads for s in decode_all(p)]
     assert [s.seq for s in states] == [p.seq for p in batched] and [s.t for s in states] == [p.t for p in batched]
+
+
+def test_a_restarted_fusion_counts_the_losses_of_the_state_it_resumes_from_not_of_an_older_status() -> None:
+    # the status comes once a second: one from before the gap was counted
+    # must not make a restart forget it (a kill test run lost 50 IMU samples that way)
+    bus = _Bus()
+    fuser = _Fuser(FdrioConfig(), _Publisher(bus), ServiceStats())
+    t0 = 100.0
+    init = Init(0, t0, 0.0, 0.0, 0.0, "s", "boreas", 0.25, 1, 30)
+    fuser.receive(bus.keys.init, encode(init))
+    fuser.receive(bus.keys.odom_radar, encode(OdomRadar(0, t0, "none", 0)))
+    for seq in [*range(10), *range(20, 30)]:  # samples 10 to 19 never came
+        fuser.receive(bus.keys.imu, encode(Imu(seq, t0 + 0.005 * (seq + 1), 0.1, 0.5, 0.0, 1)))
+    fuser.apply_ready(flush=True)
+    states = [s for payload in bus.wires[bus.keys.state].payloads for s in decode_all(payload)]
+    poses = [p for payload in bus.wires[bus.keys.pose].payloads for p in decode_all(payload)]
+    assert fuser.stats.counts["imu_lost"] == 10 and states[-1].imu_lost == 10 and states[-1].scans_lost == 0
+    assert states[9].imu_lost == 0  # each state carries the count as it stood at its event
+    stale = Status(0, t0, "fusion", {"imu_lost": 0, "scans_lost": 0, "resumed": 0}, 0.0, "running")
+    restarted = _Fuser(FdrioConfig(), _Publisher(_Bus()), ServiceStats())
+    restarted.resume(init, states[-1], poses[-1], poses[-1].seq + 1, stale)
+    assert restarted.stats.counts["imu_lost"] == 10 and restarted.stats.counts["resumed"] == 1
+    older = dataclasses.replace(states[-1], imu_lost=-1)  # a version-9 state: the status's count stands
+    restarted = _Fuser(FdrioConfig(), _Publisher(_Bus()), ServiceStats())
+    restarted.resume(init, older, poses[-1], poses[-1].seq + 1, dataclasses.replace(stale, counts={"imu_lost": 7}))
+    assert restarted.stats.counts["imu_lost"] == 7
