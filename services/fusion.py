@@ -129,7 +129,7 @@ class _Fuser:
         self.fusion = Fusion(self.config, init.t, (init.x, init.y, init.yaw), history=False)
         covariance = state.covariance if state.covariance.shape == (5, 5) else None
         self.fusion.resume(pose.t, (pose.x, pose.y, pose.yaw), state.state, covariance, state.gyro_bias, state.gyro_bias_variance,
-                           state.bias_learned)
+                           state.bias_learned, after_imu=state.source == "imu")
         self.last_t = pose.t
         self.imu = SequenceGaps("imu", state.imu_seq, pose.t)
         self.radar = SequenceGaps("radar", state.radar_seq, state.radar_t)

@@ -229,6 +229,27 @@ def test_a_resumed_fusion_goes_on_exactly_as_the_one_it_replaces() -> None:
     np.testing.assert_allclose([f.state for f in after_resumed], [f.state for f in after_whole], rtol=0, atol=1e-9)
 
 
+def test_a_fusion_resumed_after_an_imu_sample_integrates_a_gap_up_to_the_next_scan_as_the_one_it_replaces() -> None:
+    # the IMU samples from the cut to the next scan lost (the restart's own gap):
+    # the uninterrupted fusion holds the velocity after the last sample over
+    # that interval; the scan's velocity is for intervals the radar alone measured
+    config = FdrioConfig()
+    events = _events(200)
+    cut = next(i for i in range(100, len(events)) if events[i - 1][0] == events[i][0] == "imu")
+    later = events[next(i for i in range(cut, len(events)) if events[i][0] == "radar"):]
+    whole = Fusion(config, 100.0, (1.0, 2.0, 0.3))
+    last = _feed(whole, events[:cut])[-1]
+    covariance = whole.filter.covariance
+    after_whole = _feed(whole, later)
+    ends = {}
+    for after_imu in (True, False):
+        resumed = Fusion(config, 100.0, (1.0, 2.0, 0.3), history=False)
+        resumed.resume(last.t, last.pose, last.state, covariance, after_imu=after_imu)
+        ends[after_imu] = [f.pose for f in _feed(resumed, later)]
+    np.testing.assert_allclose(ends[True], [f.pose for f in after_whole], rtol=0, atol=1e-9)
+    assert np.hypot(*np.subtract(ends[False][0][:2], after_whole[0].pose[:2])) > 1e-4  # the case tells the two apart
+
+
 def whole_covariance_at(config: FdrioConfig, events) -> np.ndarray:
     fusion = Fusion(config, 100.0, (1.0, 2.0, 0.3))
     _feed(fusion, events)

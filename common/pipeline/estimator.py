@@ -65,13 +65,19 @@ class Fusion:
         self._scan_poses: list[Pose] = []
 
     def resume(self, t: float, pose: Pose, state: NDArray[np.float64], covariance: NDArray[np.float64] | None = None,
-               gyro_bias: float | None = None, gyro_bias_variance: float | None = None, bias_learned: bool = False) -> None:
+               gyro_bias: float | None = None, gyro_bias_variance: float | None = None, bias_learned: bool = False,
+               after_imu: bool = False) -> None:
         """Go on from an estimate published earlier (a restarted fusion
         service): the pose and the five filter states at time ``t``, their
-        covariance, the gyro-bias estimate and its variance when given, and
-        whether a stop had taught the bias; whatever else the filter holds
-        starts afresh."""
+        covariance, the gyro-bias estimate and its variance when given,
+        whether a stop had taught the bias, and whether that event was an
+        IMU sample (``after_imu``: the interval up to the next scan then
+        holds the velocity after it, as the uninterrupted fusion's does;
+        forgotten, a restart whose gap had lost the IMU up to the next scan
+        integrated that gap with the scan's velocity: 2.8 and 3.2 m off in
+        two kill test runs); whatever else the filter holds starts afresh."""
         self._integrator = TrajectoryIntegrator(t, pose)
+        self._imu_since_radar = after_imu
         if self._filter is not None:
             self._filter.resume(t, state, covariance, gyro_bias, gyro_bias_variance, bias_learned)
         else:
