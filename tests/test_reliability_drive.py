@@ -21,17 +21,21 @@ from fdrio.config import load_config
 from fdrio.datasets.registry import open_sequence
 from fdrio.geometry import interpolate_poses
 from fdrio.pipeline import Fusion, ImuEvent, ScanEvent, initial_pose, run_offline, sensor_events
+from fdrio.pipeline.ordering import measurement_from
+from fdrio.pipeline.pairing import HEADING_BLOCK
 from fdrio.presets import DEFAULT_PRESET
 from fdrio.services.launcher import launch
 from fdrio.supervise import command_line, descendants
 from reliability_helpers import MessageCounter, StatusBoard, alive_pids, raw_messages, service_pids, wait_until
 
 VEHICLE = "drive"
-#: end-point error the kills may add beyond the counterfactual run with the same
-#: gaps, m: over six runs on 2026-12-21 the streamed run ended -0.17 to +0.24 m from
-#: it (the kills land at different scans each time; 0.1 m failed one CI run), on an
-#: end-point error of 7 to 9.5 m; a resume that lost the filter state or the pose costs metres
-RESUME_SLACK_M = 0.3
+#: how far the streamed run may end from an offline fusion fed exactly what it got
+#: (the stream's answers and gaps), m: what a resume cannot restore (the bias's
+#: cross-covariances, a stop in progress). Measured 2026-12-25 over 20 runs: end-point
+#: errors at most 1 mm apart; before a resumed fusion knew that its event was an IMU
+#: sample, 5 of 18 runs failed (2.8 and 3.2 m off in the two examined): a resume
+#: that loses the filter state or the pose costs metres
+RESUME_SLACK_M = 0.05
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +83,52 @@ def _launch_watched(drive: Path, config_path: Path, tmp_path: Path) -> tuple[Bus
         drive, tmp_path / "out", config, config_path=config_path, timeout=600, bus=loopback(port, hub=False),
     )))
     return tester, board, runner, outcome
+
+
+#: how far a pair in the heading block of a restarted odometry's first scan may
+#: measure from offline, m/s and rad/s: that block's chain of renderings starts
+#: at the restart (:mod:`fdrio.pipeline.pairing`); measured 0.004-0.008 m/s, 0 rad/s.
+#: The rate's also bounds the radar's own yaw over a span that reaches back to
+#: the restart: the restarted service's gyro starts with the samples after its
+#: start, so the span's first sweep is de-skewed with fewer (measured 2e-8 rad/s)
+RESTART_BLOCK_TOLERANCE = (0.05, 1e-6)
+
+
+def _assert_answers_are_offline_but_for_the_gaps(odom: dict, offline: list, span: int, restarts: int) -> None:
+    """Every streamed answer is the offline measurement of its scan (to 1e-9),
+    but for what the odometry could not know after each of its ``restarts``:
+    the first scan's pair (its partner is gone), the rendering chain of that
+    scan's heading block, and the radar's own yaw over the ``span`` scans
+    after it (the span's first scans, or the gyro before them, are gone)."""
+    # a restart's first scan: after a gap in the answers (the scans in flight
+    # died with the service), or, with none in flight, answered "none" for want of a partner
+    firsts = [
+        seq for seq, message in odom.items()
+        if seq > 0 and (seq - 1 not in odom or (message.kind == "none" and not message.error and offline[seq][1] is not None))
+    ]
+    assert len(firsts) <= restarts, f"the odometry's answers restart at scans {firsts}, but it was restarted {restarts} times"
+    def around(seq: int) -> str:
+        return f"; restarts at {firsts}; answers {seq - 3}..{seq + 1}: " + ", ".join(
+            f"{s}:{odom[s].kind if s in odom else '-'}/{'measured' if offline[s][1] is not None else 'none'}" for s in range(max(0, seq - 3), seq + 2) if s < len(offline)
+        )
+    for seq, message in sorted(odom.items()):
+        _, expected = offline[seq]
+        if seq in firsts:
+            continue  # no partner: "none"
+        assert (message.kind == "measurement") == (expected is not None), f"scan {seq}: {message.kind} where offline measured {expected}" + around(seq)
+        if expected is None:
+            continue
+        streamed = measurement_from(message)
+        in_restart_block = any(first // HEADING_BLOCK == seq // HEADING_BLOCK and seq > first for first in firsts)
+        span_from_restart = any(0 < seq - first <= span for first in firsts)
+        speed_tol, rate_tol = RESTART_BLOCK_TOLERANCE if in_restart_block else (1e-9, 1e-9)
+        assert abs(streamed.vx - expected.vx) <= speed_tol and abs(streamed.vy - expected.vy) <= speed_tol, f"scan {seq}: {streamed} against {expected}" + around(seq)
+        assert abs(streamed.wz - expected.wz) <= rate_tol, f"scan {seq}: {streamed} against {expected}" + around(seq)
+        if streamed.own_wz is not None and expected.own_wz is not None:
+            own_tol = RESTART_BLOCK_TOLERANCE[1] if in_restart_block or span_from_restart else 1e-9
+            assert abs(streamed.own_wz - expected.own_wz) <= own_tol, f"scan {seq}: own yaw {streamed.own_wz} against {expected.own_wz}" + around(seq)
+        elif expected.own_wz is not None and streamed.own_wz is None:
+            assert span_from_restart, f"scan {seq}: offline measured the radar's own yaw, the stream did not, with no gap before it" + around(seq)
 
 
 @pytest.mark.slow
@@ -135,14 +185,17 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
     steps = np.hypot(*np.diff(xy, axis=0).T)
     assert np.all(steps <= 25.0 * np.maximum(np.diff(t), 0.01) + 0.05)  # never faster than 25 m/s
 
-    # and it is as good as the gaps allow: an offline fusion fed exactly what
-    # the streamed one got (the offline registrations; none for what it lost)
     reader = open_sequence(drive)
     config = load_config(config_path)
     offline = run_offline(reader, config, workers=1, progress=False)
+    odom = {o.seq: o for o in raw_messages(result.mcaps, keys.odom_radar)}
+    # the odometry answered as offline did, but for what its restart could not know
+    _assert_answers_are_offline_but_for_the_gaps(odom, offline.radar_outputs, config.radar.own_yaw_span, result.restarts["radar_odometry"])
+
+    # and the fusion is as good as the gaps allow: an offline fusion fed exactly
+    # what the streamed one got (the stream's answers; none for what it lost)
     gt = reader.ground_truth()
     fused_t = set(np.round(t, 6))
-    odom = {o.seq: o for o in raw_messages(result.mcaps, keys.odom_radar)}
     events = list(sensor_events(reader, config))
     scans = [e for e in events if isinstance(e, ScanEvent)]
     counterfactual = Fusion(config, scans[0].time, initial_pose(gt, scans[0].time))
@@ -150,11 +203,8 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
         if isinstance(event, ImuEvent):
             if round(event.t, 6) in fused_t:
                 counterfactual.on_imu(event)
-            continue
-        stamp, measurement = offline.radar_outputs[event.seq]
-        if round(stamp, 6) in fused_t:  # the streamed fusion used this scan's output
-            streamed = odom.get(event.seq)
-            counterfactual.on_radar(stamp, measurement if streamed is not None and streamed.kind == "measurement" else None)
+        elif (streamed := odom.get(event.seq)) is not None and round(streamed.t, 6) in fused_t:
+            counterfactual.on_radar(streamed.t, measurement_from(streamed))
     cf = counterfactual.trajectory()
     full = offline.trajectory
     at = int(np.searchsorted(full.t, t[-1]))  # the offline pose at the streamed run's last event
@@ -165,11 +215,11 @@ def test_services_killed_mid_run_come_back_and_the_trajectory_goes_on(drive: Pat
         "streamed with kills": _end_error(t[-1], xy[-1, 0], xy[-1, 1], gt),
     }
     print(f"end-point errors (m): {errors}; fusion counts: {fusion_status}; its end of stream: {eos['fusion']}")
-    # the growth over the offline run is what the gaps' IMU-only drift explains, plus
-    # RESUME_SLACK_M: what resuming cannot restore (the filter's extra states: the bias
-    # variance and its cross-covariances, the stop tracking) and the first pair after
-    # the odometry restart; where the kills land depends on the machine's timing
-    assert errors["streamed with kills"] - errors["offline"] <= max(0.0, errors["offline with the stream's gaps"] - errors["offline"]) + RESUME_SLACK_M
+    # the kills cost what their gaps cost, no more: the streamed fusion ends
+    # where an uninterrupted one fed the same answers and gaps ends
+    assert cf.t[-1] == t[-1]
+    parted = float(np.hypot(xy[-1, 0] - cf.x[-1], xy[-1, 1] - cf.y[-1]))
+    assert parted <= RESUME_SLACK_M, f"the streamed run ended {parted:.3f} m from the offline fusion fed its answers and gaps; {errors}"
 
 
 @pytest.mark.slow
