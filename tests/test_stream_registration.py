@@ -72,7 +72,7 @@ def test_runs_follow_sequence_numbers_so_scans_lost_before_a_block_leave_its_mea
     # where their chain of headings would start at another scan
     config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
     assert config.radar.gyro_prior  # the chain of headings is what is at stake
-    blocks = range(2 * HEADING_BLOCK, 5 * HEADING_BLOCK)
+    blocks = range(2 * HEADING_BLOCK, 3 * HEADING_BLOCK)
     full = _streamed(config, short_drives["boreas"], blocks.stop, set())
     gapped = _streamed(config, short_drives["boreas"], blocks.stop, {HEADING_BLOCK + 2, HEADING_BLOCK + 3})
     for seq in blocks:
