@@ -2,18 +2,19 @@
 
 Usage: ``python benchmarks/own_yaw_sweep.py SEQ [SEQ ...] [--every 1,2,4] [--max-rate 1,0.05,0.02,0.01] [--span 1,2,8]``
 
-The default preset runs once per drive with the radar's own de-skewed yaw
-measured on every pair the filter wants it for (``radar.own_yaw_every = 1``,
-no limit on the turn); each setting then drops the pairs it would not have
-measured (a pair's measurement does not depend on which others are
-measured, so this is what the registration would have given) and the
-filter runs again. Printed: t % / deg/100m per drive and setting, and the
-mean over the drives. Meant for drives that start moving (``fdrio simulate
---initial-rest 0``): on a drive that starts parked no pair is measured and
-every setting gives the same poses. ``--span K``: the default run again
-with ``radar.own_yaw_span = K`` (each own yaw measured from the scan K
-back, :meth:`fdrio.radar.deskewed_yaw.DeskewedYaw.measure`): whether a
-longer baseline averages the measurement's systematic error down. README
+Each setting is the default preset with ``radar.own_yaw_every``,
+``radar.own_yaw_max_rate`` or (``--span K``) ``radar.own_yaw_span``
+changed, run whole, as ``fdrio run --config`` runs it. Why not one run
+measuring every pair, re-fused with the pairs a setting would not measure
+dropped (as this script did before): since the span (``own_yaw_span`` 8 by
+default) a pair is measured only where the gyro's turn over the whole span
+is slow enough, a rule of the registration that the re-fusion did not
+apply, so its every-fourth column read 0.56 % / 0.139 deg/100m on Boreas
+seed 17 where ``fdrio run`` reads 0.26 / 0.057. Running the pipeline keeps
+every rule where it lives. Printed: t % / deg/100m per drive and setting,
+and the mean over the drives. Meant for drives that start moving
+(``fdrio simulate --initial-rest 0``): on a drive that starts parked no
+pair is measured and every setting gives the same poses. README
 ("Presets and configuration") quotes the figures.
 """
 
@@ -25,35 +26,21 @@ import itertools
 
 import numpy as np
 
-from fdrio.config import FdrioConfig, RadarConfig
-from fdrio.datasets.base import SequenceReader
+from fdrio.config import FdrioConfig
 from fdrio.datasets.registry import open_sequence
 from fdrio.evaluation.kitti import default_step, evaluate_trajectory
-from fdrio.pipeline.offline import refuse, run_offline
+from fdrio.pipeline.offline import run_offline
 from fdrio.presets import DEFAULT_PRESET, apply_preset
-from fdrio.radar.deskewed_yaw import own_yaw_wanted
-from fdrio.radar.odometry import RadarMeasurement
 
-Outputs = list[tuple[float, RadarMeasurement | None]]
-#: a sweep's setting: ``(own_yaw_every, own_yaw_max_rate)``, or a span (``--span``)
-Setting = tuple[int, float] | int
+#: a sweep's setting: the ``radar`` fields it changes in the default preset
+Setting = tuple[tuple[str, float], ...]
 
 
-def kept(outputs: Outputs, radar: RadarConfig) -> Outputs:
-    """``outputs`` with ``own_wz`` only on the pairs ``radar`` would measure
-    (:func:`fdrio.radar.deskewed_yaw.own_yaw_wanted`, the registration's rule)."""
-    return [
-        (t, m if m is None or m.own_wz is None or own_yaw_wanted(radar, m, index) else dataclasses.replace(m, own_wz=None))
-        for index, (t, m) in enumerate(outputs)
-    ]
-
-
-def over_span(reader: SequenceReader, config: FdrioConfig, span: int) -> Outputs:
-    """The default's run of ``reader`` with its own yaw measured over ``span``
-    scans (``radar.own_yaw_span``): the pipeline itself, not a re-fusion,
-    since a span's measurement depends on the scans it reaches back to."""
-    config = dataclasses.replace(config, radar=dataclasses.replace(config.radar, own_yaw_span=span))
-    return run_offline(reader, config, progress=False).radar_outputs
+def configured(setting: Setting) -> FdrioConfig:
+    """The default preset with the setting's ``radar`` fields."""
+    config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    config.radar = dataclasses.replace(config.radar, **dict(setting))
+    return config
 
 
 def main() -> None:
@@ -63,23 +50,17 @@ def main() -> None:
     parser.add_argument("--max-rate", default="1,0.05,0.02,0.01", help="own_yaw_max_rate values (rad/s), comma-separated")
     parser.add_argument("--span", default="", help="also the default run with radar.own_yaw_span at these values, comma-separated")
     args = parser.parse_args()
-    settings = list(itertools.product([int(v) for v in args.every.split(",")], [float(v) for v in args.max_rate.split(",")]))
-    spans = [int(v) for v in args.span.split(",") if v]
-    scores: dict[Setting, list[tuple[float, float]]] = {s: [] for s in settings + spans}
+    settings: list[Setting] = [
+        (("own_yaw_every", int(every)), ("own_yaw_max_rate", float(rate)))
+        for every, rate in itertools.product(args.every.split(","), args.max_rate.split(","))
+    ] + [(("own_yaw_span", int(v)),) for v in args.span.split(",") if v]
+    scores: dict[Setting, list[tuple[float, float]]] = {s: [] for s in settings}
     for path in args.sequences:
         reader = open_sequence(path)
         gt, step = reader.ground_truth(), default_step(reader.format_name)
-        config = apply_preset(FdrioConfig(), DEFAULT_PRESET)
-        config.radar = dataclasses.replace(config.radar, own_yaw_every=1, own_yaw_max_rate=float("inf"))
-        outputs = run_offline(reader, config, progress=False).radar_outputs
-        fused = {
-            (every, max_rate): kept(outputs, dataclasses.replace(config.radar, own_yaw_every=every, own_yaw_max_rate=max_rate))
-            for every, max_rate in settings
-        }
-        fused.update({span: over_span(reader, apply_preset(FdrioConfig(), DEFAULT_PRESET), span) for span in spans})
         line = []
-        for setting, pairs in fused.items():
-            m = evaluate_trajectory(gt, refuse(reader, config, pairs).trajectory(), step=step)
+        for setting in settings:
+            m = evaluate_trajectory(gt, run_offline(reader, configured(setting), progress=False).trajectory, step=step)
             scores[setting].append((m.translation_error_percent, m.rotation_error_deg_per_100m))
             line.append(f"{label(setting)}: {m.translation_error_percent:.2f} / {m.rotation_error_deg_per_100m:.3f}")
         print(f"{reader.name}: " + " | ".join(line), flush=True)
@@ -89,11 +70,8 @@ def main() -> None:
 
 
 def label(setting: Setting) -> str:
-    """How a setting of :func:`main` prints: ``(every, max_rate)`` or a span."""
-    if isinstance(setting, tuple):
-        every, max_rate = setting
-        return f"every {every}, under {max_rate:g} rad/s"
-    return f"radar.own_yaw_span = {setting}"
+    """How a setting prints: its fields as the TOML's ``[radar]`` section would set them."""
+    return ", ".join(f"{name} = {value:g}" for name, value in setting)
 
 
 if __name__ == "__main__":

@@ -1,23 +1,21 @@
-"""benchmarks/own_yaw_sweep.py: a setting keeps the radar's own yaw exactly on the pairs the registration would measure."""
+"""benchmarks/own_yaw_sweep.py: each setting is the default preset with only its own ``radar`` fields changed."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from benchmark_scripts import load_benchmark
-from fdrio.config import RadarConfig
-from fdrio.radar.odometry import RadarMeasurement, Registration
+from fdrio.config import FdrioConfig
+from fdrio.presets import DEFAULT_PRESET, apply_preset
 
 
-def _pair(index: int, wz: float) -> RadarMeasurement:
-    registration = Registration(1.0, 0.0, wz * 0.25, 0.9, rotation_source="gyro")
-    return RadarMeasurement(index * 0.25, (index - 1) * 0.25, 4.0, 0.0, wz, 0.9, registration, True, own_wz=wz + 0.001)
-
-
-def test_kept_drops_the_pairs_the_setting_would_not_measure() -> None:
+def test_a_setting_is_the_default_with_its_radar_fields_changed_and_prints_as_toml_would_set_them() -> None:
     module = load_benchmark("own_yaw_sweep")
-    outputs = [(0.0, None)] + [(i * 0.25, _pair(i, wz)) for i, wz in enumerate([0.0, 0.005, 0.03, 0.01, -0.03, 0.0, 0.015], start=1)]
-    kept = module.kept(outputs, RadarConfig(own_yaw_every=2, own_yaw_max_rate=0.02))
-    assert [m.own_wz is not None for _, m in kept[1:]] == [False, True, False, True, False, True, False]
-    every_pair = module.kept(outputs, RadarConfig(own_yaw_every=1, own_yaw_max_rate=0.012))
-    assert [m.own_wz is not None for _, m in every_pair[1:]] == [True, True, False, True, False, True, False]
-    assert kept[0] == (0.0, None) and kept[2][1].vx == 4.0
-
+    setting = (("own_yaw_every", 2), ("own_yaw_max_rate", 0.05))
+    config = module.configured(setting)
+    default = apply_preset(FdrioConfig(), DEFAULT_PRESET)
+    assert (config.radar.own_yaw_every, config.radar.own_yaw_max_rate) == (2, 0.05)
+    assert dataclasses.replace(config.radar, own_yaw_every=default.radar.own_yaw_every, own_yaw_max_rate=default.radar.own_yaw_max_rate) == default.radar
+    assert config.kalman == default.kalman  # the filter is the default's: only the pairs measured change
+    assert module.label(setting) == "own_yaw_every = 2, own_yaw_max_rate = 0.05"
+    assert module.configured((("own_yaw_span", 2),)).radar.own_yaw_span == 2
