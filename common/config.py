@@ -133,7 +133,8 @@ class RadarConfig:
     #: Why not every pair: it costs several times a gyro-turned pair, and its
     #: error is mostly systematic, so more pairs buy nothing: every fourth
     #: measured as well as every second and every one on ten simulated
-    #: drives that start moving (README, "Presets")
+    #: drives that start moving, and with the span of eight every second
+    #: was ahead on twenty only within their scatter, a sixth slower (README, "Presets")
     own_yaw_every: int = 4
     #: ... and only where the gyro turns slower than this (rad/s, bias
     #: included: 0.02 leaves room for a bias of 0.01). Why: on a curve the
