@@ -33,7 +33,7 @@ VEHICLE = "drive"
 #: (the stream's answers and gaps), m: what a resume cannot restore (the bias's
 #: cross-covariances, a stop in progress). Measured 2026-12-25 over 20 runs: end-point
 #: errors at most 1 mm apart; before a resumed fusion knew that its event was an IMU
-#: sample, 5 of 18 runs failed (2.8 and 3.2 m off in the two examined): a resume
+#: sample, 5 of 22 runs failed (2.8 and 3.2 m off in the two examined): a resume
 #: that loses the filter state or the pose costs metres
 RESUME_SLACK_M = 0.05
 
