@@ -13,13 +13,14 @@ import os
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fdrio import messages as m
-from fdrio.bus import Bus, free_port, loopback
+from fdrio.bus import Bus, Inbox, Publisher, free_port, loopback
 from fdrio.config import load_config
 from fdrio.datasets.base import ImuSeries, PoseSeries, RadarScan
 from fdrio.datasets.registry import open_sequence, writer_for
@@ -305,9 +306,12 @@ def _scan_message(k: int, rng: np.random.Generator) -> m.Scan:
     )
 
 
-def test_radar_odometry_skips_scans_a_restarted_replay_resends_and_pairs_the_next_with_its_true_predecessor(hub, config_path: Path) -> None:
-    # a restarted replay resumes after the newest scan the bus's memory has,
-    # which may lag what the odometry took in: scans 1 and 2 come again
+@contextmanager
+def _odometry_serving(hub, config_path: Path, n_scans: int) -> Iterator[tuple[Bus, Inbox, Publisher]]:
+    """A radar odometry service (one worker) in a thread on the test's bus,
+    given a run's init of ``n_scans`` scans: the bus, an inbox of its answers
+    and end of stream, and the scan publisher. It is stopped at the end and
+    must have exited cleanly."""
     port, bus = hub
     box = bus.inbox(bus.keys.eos, bus.keys.odom_radar)
     config = load_config(config_path)
@@ -315,8 +319,18 @@ def test_radar_odometry_skips_scans_a_restarted_replay_resends_and_pairs_the_nex
     thread, stop, code = _serve(radar_odometry.run, config, port)
     try:
         bus.wait_for(["radar_odometry"], timeout=30)
-        bus.publisher(bus.keys.init, control=True).put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, 5, 0))
-        scans = bus.publisher(bus.keys.scan)
+        bus.publisher(bus.keys.init, control=True).put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, n_scans, 0))
+        yield bus, box, bus.publisher(bus.keys.scan)
+    finally:
+        stop.set()
+        thread.join(30)
+    assert code == [0]
+
+
+def test_radar_odometry_skips_scans_a_restarted_replay_resends_and_pairs_the_next_with_its_true_predecessor(hub, config_path: Path) -> None:
+    # a restarted replay resumes after the newest scan the bus's memory has,
+    # which may lag what the odometry took in: scans 1 and 2 come again
+    with _odometry_serving(hub, config_path, 5) as (bus, box, scans):
         rng = np.random.default_rng(0)
         sent = {k: _scan_message(k, rng) for k in range(5)}
         for k in (0, 1, 2, 3, 1, 2, 4):
@@ -330,26 +344,13 @@ def test_radar_odometry_skips_scans_a_restarted_replay_resends_and_pairs_the_nex
             elif isinstance(message, m.Eos) and message.source == "radar_odometry":
                 done = message
         assert done is not None, f"no end of stream from the odometry; answers {[a.seq for a in answers]}"
-    finally:
-        stop.set()
-        thread.join(30)
-    assert code == [0]
     assert [a.seq for a in answers] == [0, 1, 2, 3, 4]  # each answered once
     # scan 4 was registered against scan 3, not against the resent scan 2
     assert answers[4].kind == "measurement" and answers[4].t_prev == sent[3].t
 
 
 def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config_path: Path) -> None:
-    port, bus = hub
-    box = bus.inbox(bus.keys.eos, bus.keys.odom_radar)
-    config = load_config(config_path)
-    config.stream.workers = 1
-    thread, stop, code = _serve(radar_odometry.run, config, port)
-    try:
-        bus.wait_for(["radar_odometry"], timeout=30)
-        control = bus.publisher(bus.keys.init, control=True)
-        scans = bus.publisher(bus.keys.scan)
-        control.put(m.Init(0, T0, 0.0, 0.0, 0.0, "s", "boreas", 0.5, 2, 0))
+    with _odometry_serving(hub, config_path, 2) as (bus, box, scans):
         rng = np.random.default_rng(0)
         for k in range(2):
             if k == 1:
@@ -358,10 +359,6 @@ def test_radar_odometry_counts_a_malformed_scan_and_answers_the_rest(hub, config
         bus.publisher(bus.keys.eos, control=True).put(m.Eos(0, 0.0, "replay", {"scan": 2, "imu": 0}))
         done = _eos_of(box, "radar_odometry", timeout=60)
         assert done.counts == {"odom": 2, "dropped": 0, "rejected": 1}
-    finally:
-        stop.set()
-        thread.join(30)
-    assert code == [0]
 
 
 def test_lossless_replay_fails_cleanly_when_its_consumer_goes_away(hub, sequence: Path, config_path: Path, monkeypatch) -> None:
