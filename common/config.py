@@ -161,6 +161,15 @@ class RadarConfig:
     #: measured better than one and two on ten held-out drives that start
     #: moving (README, "Presets")
     own_yaw_span: int = 8
+    #: ... with each scan of the span de-skewed at its own velocity: the
+    #: pair's for the later one, and for the earlier the one a constant
+    #: acceleration gives from the pair's and the span's mean
+    #: (:func:`fdrio.radar.deskewed_yaw.velocity_at_span_start`). Why: the
+    #: two scans of a span were swept two seconds apart, and de-skewed at one
+    #: velocity they differ by a shear that reads as a turn: -2e-3 rad/s per
+    #: m/s^2 of speed-up on a simulated drive, where the bias to be taught is
+    #: 4e-3 (README, "Presets"). False: both at the pair's velocity
+    own_yaw_scan_velocities: bool = True
 
 
 @dataclass

@@ -12,6 +12,7 @@ snapshot, which the de-skewed image must reproduce.
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from fdrio.config import RadarConfig
 from fdrio.datasets.base import RadarScan
 from fdrio.radar.motion import Deskewer, SweepTiming, pixel_time_offsets, source_maps
 from fdrio.fusion.gyro import GyroIntegral
-from fdrio.radar.deskewed_yaw import DeskewedYaw, span_start, span_turn
+from fdrio.radar.deskewed_yaw import DeskewedYaw, span_start, span_turn, velocity_at_span_start
 from fdrio.radar.odometry import RadarFrontEnd, RadarOdometry, refined_radar_config
 
 N_AZ = 400
@@ -47,17 +48,19 @@ def pose(t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return SPEED / YAW_RATE * np.sin(YAW_RATE * t), SPEED / YAW_RATE * (1.0 - np.cos(YAW_RATE * t)), YAW_RATE * t
 
 
-def render(timestamp: float, distorted: bool = True, doppler_beta: float = 0.0) -> RadarScan:
+def render(timestamp: float, distorted: bool = True, doppler_beta: float = 0.0, motion: Callable = pose) -> RadarScan:
     """One sweep whose middle azimuth (row N_AZ // 2 - 1) is at ``timestamp``;
     with ``doppler_beta`` (s) each range is read that much times the closing
-    speed too short (an FMCW radar's Doppler shift), and the scan says so."""
+    speed too short (an FMCW radar's Doppler shift), and the scan says so;
+    ``motion``: the world pose at given times (default :func:`pose`; the
+    Doppler shift takes the speed as ``SPEED``)."""
     azimuth_times = timestamp + (np.arange(N_AZ) - (N_AZ // 2 - 1)) * (PERIOD / N_AZ)
     step = 2.0 * np.pi / N_AZ
     wx, wy = world()
     row = np.full(wx.shape, N_AZ // 2 - 1.0)
     for _ in range(4):  # the azimuth whose beam meets the point, seen from that azimuth's pose
         t = timestamp + (row - (N_AZ // 2 - 1)) * (PERIOD / N_AZ) if distorted else np.full(wx.shape, timestamp)
-        px, py, yaw = pose(t)
+        px, py, yaw = motion(t)
         dx, dy = wx - px, wy - py
         xs, ys = np.cos(yaw) * dx + np.sin(yaw) * dy, -np.sin(yaw) * dx + np.cos(yaw) * dy
         row = np.mod(np.arctan2(-ys, xs), 2.0 * np.pi) / step
@@ -305,10 +308,60 @@ def test_a_spans_rate_is_the_pairs_gyro_rate_corrected_by_the_span_disagreement(
     pair_turn = gyro.turn(partner.timestamp, later.timestamp)
     measurement = plain.register(plain.front_end.prepare(partner), plain.front_end.prepare(later), turn=pair_turn)
     around = gyro.turn(0.0, later.timestamp)
-    monkeypatch.setattr(own, "turn", lambda earlier, later, velocity, around_: around_ + 0.002)  # the radar reads 0.002 rad more
+    monkeypatch.setattr(own, "turn", lambda earlier, later, velocity, around_, pair_dt=None: around_ + 0.002)  # the radar reads 0.002 rad more
     measured = own.measure(measurement, render(0.0), later, index=8, gyro=gyro)
     assert measured.own_wz == pytest.approx(pair_turn / PERIOD + 0.002 / (4 * PERIOD), abs=1e-12)
     assert abs(pair_turn / PERIOD - around / (4 * PERIOD)) > 0.01  # the span's mean rate is another
+
+
+SPEED_UP = 3.0  # m/s^2
+
+
+def _speeding_up(t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World pose on a straight road, from 8 m/s at t = 0 speeding up at SPEED_UP."""
+    t = np.asarray(t, dtype=np.float64)
+    return 8.0 * t + 0.5 * SPEED_UP * t * t, np.zeros_like(t), np.zeros_like(t)
+
+
+def test_a_span_speeding_up_measures_no_turn_with_each_scan_at_its_own_velocity():
+    """A car speeding up at 3 m/s^2 on a straight road, a span of four scans
+    (3 m/s faster at its end), a gyro without bias: with both scans
+    de-skewed at the pair's velocity, the shear between them read as a turn
+    of -4.4e-3 rad/s on all three spans (measured); each at its own
+    (``radar.own_yaw_scan_velocities``) they read within 2.5e-4 of none, as
+    the same spans do at a constant 8 m/s (1.5e-4 to 2.2e-4)."""
+    span = 4
+    t = np.arange(-1.0, 3.0, 0.005)
+    gyro = GyroIntegral.of(t, np.zeros_like(t))
+    own_yaw = {}
+    for own_velocities in (True, False):
+        config = dataclasses.replace(CONFIG, own_yaw_max_rate=1.0, own_yaw_span=span, own_yaw_scan_velocities=own_velocities)
+        own = DeskewedYaw(RadarFrontEnd(config, RES))
+        plain = RadarOdometry(dataclasses.replace(config, gyro_prior=True), RES)
+        own_yaw[own_velocities] = []
+        for start in (0.0, PERIOD, 2 * PERIOD):
+            partner, later = render(start + (span - 1) * PERIOD, motion=_speeding_up), render(start + span * PERIOD, motion=_speeding_up)
+            measurement = plain.register(plain.front_end.prepare(partner), plain.front_end.prepare(later), turn=0.0)
+            own_yaw[own_velocities].append(own.measure(measurement, render(start, motion=_speeding_up), later, index=8, gyro=gyro).own_wz)
+    assert max(abs(w) for w in own_yaw[True]) < 3e-4
+    assert max(own_yaw[False]) < -3e-3
+
+
+def test_the_velocity_at_a_spans_start_is_the_one_a_constant_acceleration_gives():
+    """:func:`velocity_at_span_start`: from 8 m/s speeding up at 3 m/s^2 over
+    a 2 s span, the pair's mean velocity (its last quarter second) and the
+    span's chord give the velocity a half pair before the span's start,
+    exactly; at a constant speed on a circle, the chord turned to the
+    mid-span heading gives the speed again (to the arc's sagitta)."""
+    span_dt, pair_dt, v0, a = 2.0, 0.25, 8.0, 3.0
+    pair = (v0 + a * (span_dt - pair_dt / 2), 0.0, 0.01)
+    start = velocity_at_span_start(pair, (v0 * span_dt + a * span_dt**2 / 2, 0.0), 0.0, span_dt, pair_dt)
+    assert start == pytest.approx((v0 - a * pair_dt / 2, 0.0, 0.01), abs=1e-12)
+    turn, speed = 0.04, 10.0
+    radius = speed * span_dt / turn
+    chord = (radius * np.sin(turn), radius * (1.0 - np.cos(turn)))
+    vx, vy, _ = velocity_at_span_start((speed, 0.0, turn / span_dt), chord, turn, span_dt, pair_dt)
+    assert vx == pytest.approx(speed, rel=1e-3) and abs(vy) < 1e-9
 
 
 def test_a_span_starts_at_the_partner_or_that_many_scans_back():

@@ -50,6 +50,17 @@ gyro's turn over it, off by eight times the pair's share of the bias, so
 its first parabola often lands outside and the angle search runs around
 the gyro's turn instead (:meth:`~fdrio.radar.odometry.RadarFrontEnd.refine_angle`).
 
+Why each scan of a span at its own velocity (``radar.own_yaw_scan_velocities``):
+a scan de-skewed at another velocity than it was swept at keeps a shear
+that reads as a turn, and over two seconds a car speeding up at 2 m/s^2
+changes its speed by 4 m/s. Both at the pair's velocity, the own yaw of a
+simulated drive read 2.1e-3 rad/s too little over its pairs speeding up
+and 1.7e-3 too much over those slowing down (0.04 between), while the bias
+it must teach is 4e-3. The earlier scan is therefore de-skewed again at
+the velocity a constant acceleration gives it (:func:`velocity_at_span_start`,
+from the pair's velocity and the span's translation), and the bins read
++0.12, -0.11 and +0.06e-3 (README, "Presets").
+
 Doppler: both scans carry their sensor's Doppler constant, which the
 de-skew undoes with the motion (:mod:`fdrio.radar.motion`).
 
@@ -70,7 +81,7 @@ from ..config import RadarConfig
 from ..datasets.base import RadarScan
 from ..fusion.gyro import GyroIntegral
 from .motion import Deskewer, SweepTiming, Velocity
-from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement
+from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, unturned_shift
 
 
 #: spacing of the three trials around the gyro's turn, degrees: the
@@ -107,12 +118,24 @@ class DeskewedYaw:
         )
         return self.front_end.with_search_images(prepared)
 
-    def turn(self, earlier: RadarScan, later: RadarScan, velocity: Velocity, around: float) -> float:
+    def turn(self, earlier: RadarScan, later: RadarScan, velocity: Velocity, around: float, pair_dt: float | None = None) -> float:
         """The turn (rad, counter-clockwise) from ``earlier`` to ``later``,
         both de-skewed at the body ``velocity`` (vx, vy m/s, wz rad/s),
         searched around ``around`` (rad). Raises ValueError for a sweep
-        without usable timing (the error names the scan)."""
+        without usable timing (the error names the scan).
+
+        ``pair_dt``: ``velocity`` is the mean over the pair of that many
+        seconds ending at ``later``, and ``earlier`` starts a longer span:
+        ``earlier`` is then de-skewed at its own velocity instead
+        (:func:`velocity_at_span_start`, from the span's translation at
+        ``around`` on the images de-skewed at ``velocity``)."""
         first, second = self._prepared(earlier, velocity, spectrum=True), self._prepared(later, velocity, spectrum=False)
+        span_dt = later.timestamp - earlier.timestamp
+        if pair_dt is not None and span_dt > pair_dt > 0.0:
+            chord = unturned_shift(self.front_end.translation(first, second, around).shift, first.heading)
+            resolution = self.front_end.resolution
+            start = velocity_at_span_start(velocity, (chord[0] * resolution, chord[1] * resolution), around, span_dt, pair_dt)
+            first = self._prepared(earlier, start, spectrum=True)
         spacing, angle, inside = np.radians(TRIAL_SPACING_DEG), around, True
         centrings = self.front_end.config.own_yaw_centrings
         for k in range(centrings):  # each around the last vertex, all but the last at half size: the module's "Why twice"
@@ -154,9 +177,31 @@ class DeskewedYaw:
             around, span_dt = span_turn(config, measurement, earlier.timestamp, gyro), measurement.t - earlier.timestamp
         if around is None:
             return measurement
-        angle = self.turn(earlier, later, (measurement.vx, measurement.vy, around / span_dt), around)
+        pair_dt = measurement.t - measurement.t_prev if config.own_yaw_scan_velocities else None
+        angle = self.turn(earlier, later, (measurement.vx, measurement.vy, around / span_dt), around, pair_dt)
         own_wz = turn / (measurement.t - measurement.t_prev) + (angle - around) / span_dt
         return dataclasses.replace(measurement, own_wz=own_wz)
+
+
+def velocity_at_span_start(pair: Velocity, chord: tuple[float, float], turn: float, span_dt: float, pair_dt: float) -> Velocity:
+    """The body velocity to de-skew a span's first scan at, when ``pair``
+    (vx, vy m/s, wz rad/s) is the mean velocity over the last ``pair_dt``
+    seconds of the span and ``chord`` (dx, dy m, in the first scan's frame)
+    its translation over all ``span_dt`` seconds, turning by ``turn`` (rad).
+
+    Under a constant acceleration a mean velocity is the velocity at the
+    middle of its interval: the chord turned to the mid-span heading,
+    divided by ``span_dt``, is the velocity ``span_dt / 2`` before the
+    span's end, and ``pair`` the one ``pair_dt / 2`` before it. The
+    velocity returned is the line through both, ``pair_dt / 2`` before the
+    span's start: the later scan is de-skewed at ``pair``, and both then lag
+    their scans by the same half pair, so what the acceleration makes of
+    each scan's de-skew is the same in both and cancels in their correlation.
+    The yaw rate stays the pair's."""
+    c, s = np.cos(-0.5 * turn), np.sin(-0.5 * turn)
+    mean = ((c * chord[0] - s * chord[1]) / span_dt, (s * chord[0] + c * chord[1]) / span_dt)
+    lever = span_dt / (0.5 * (span_dt - pair_dt))
+    return (pair[0] - lever * (pair[0] - mean[0]), pair[1] - lever * (pair[1] - mean[1]), pair[2])
 
 
 def span_turn(config: RadarConfig, measurement: RadarMeasurement, start: float, gyro: GyroIntegral | None) -> float | None:
