@@ -249,6 +249,19 @@ class KalmanConfig:
     #: de-skewed radar yaw is good to a few 1e-4 rad/s on the mean, far better
     #: than that and worse than what a stop teaches (README, "Presets")
     radar_yaw_until_stop: bool = False
+    #: with ``radar_yaw_until_stop``: fuse that yaw as a measurement of the
+    #: gyro bias, what the pair's gyro rate exceeds it by (the gyro and the
+    #: radar disagree over the span by the bias alone), with the standard
+    #: deviation ``radar_yaw_noise``. Why not as the yaw rate: the filter's
+    #: rate follows the gyro from sample to sample, so a rate measurement
+    #: taught the bias only through one sample's noise (0.01 rad/s), and the
+    #: bias's standard deviation stayed above 1e-3 rad/s for the whole of a
+    #: drive that never stops (README, "Presets"). False: as the yaw rate,
+    #: with ``radar_noise[2]``
+    radar_yaw_as_bias: bool = True
+    #: with ``radar_yaw_as_bias``: the standard deviation of the radar's own
+    #: yaw, rad/s, as ``fdrio noise`` measures it (README, "Noise figures")
+    radar_yaw_noise: float = 0.0026
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
     #: "trapezoid" (the mean of the velocities after both events: exact for a
@@ -547,6 +560,8 @@ def validate(config: FdrioConfig) -> None:
         raise ConfigError(f"radar.own_yaw_span must be at least 1, got {r.own_yaw_span}")
     if r.own_yaw_max_rate <= 0:
         raise ConfigError(f"radar.own_yaw_max_rate must be positive, got {r.own_yaw_max_rate}")
+    if not config.kalman.radar_yaw_noise > 0:
+        raise ConfigError(f"kalman.radar_yaw_noise must be positive, got {config.kalman.radar_yaw_noise}")
     if config.kalman.integration not in ("hold", "trapezoid"):
         raise ConfigError(f"kalman.integration must be 'hold' or 'trapezoid', got {config.kalman.integration!r}")
     if config.stream.mode not in ("lossless", "live"):

@@ -55,6 +55,23 @@ def test_a_drive_that_starts_moving_learns_the_bias_from_the_radars_own_yaw() ->
     assert with_yaw.radar_yaw_until == float("inf") and not with_yaw.bias_learned
 
 
+def test_fused_as_the_bias_each_pairs_own_yaw_teaches_it_as_much_as_its_noise_allows() -> None:
+    """``radar_yaw_as_bias``: after 5 s (20 pairs) the bias's standard
+    deviation is the radar yaw noise over the square root of 20, as for
+    20 independent measurements of it (measured: 5.93e-4 against 5.81e-4;
+    the random walk adds the rest); fused as the yaw rate instead, the
+    filter's rate follows the gyro's samples and each pair taught the
+    bias against one sample's noise: 2.0e-3 (measured), over three times
+    as wide, and the estimate is farther off too."""
+    as_bias, as_rate = _default(), _default(radar_yaw_as_bias=False)
+    for kf in (as_bias, as_rate):
+        _drive(kf, [], 5.0, own_wz=0.0)
+    independent = as_bias._config.radar_yaw_noise / np.sqrt(5.0 / PAIR_S)
+    assert np.sqrt(as_bias.gyro_bias_variance) == pytest.approx(independent, rel=0.05)
+    assert np.sqrt(as_rate.gyro_bias_variance) > 3.0 * independent
+    assert abs(as_bias.gyro_bias - BIAS) < 0.5 * abs(as_rate.gyro_bias - BIAS)
+
+
 def test_after_the_first_stop_the_radars_own_yaw_is_ignored() -> None:
     """Moving, then a 3 s stop at 20 s: the bias is learned there, and a
     radar yaw 0.05 rad/s off afterwards changes nothing at all."""

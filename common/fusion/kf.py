@@ -62,6 +62,12 @@ Beyond the paper (both off by default, so the paper's filter is unchanged):
   braking too fast: a lag of ``dt/2`` that the KITTI segments see as drift.
 * a pair turned by the gyro (``yaw_measured=False``) fuses only (vx, vy):
   its ``wz`` is the gyro's own turn and must not be counted twice.
+* ``radar_yaw_as_bias``: the radar's own yaw beside such a pair
+  (``radar_yaw_until_stop``) measures the bias directly, as ``wz - own_wz``
+  with ``H`` on the bias alone, the way a stop's mean gyro does. Why: the
+  pair's gyro rate and the radar's differ by the bias over the whole pair,
+  while the filter's yaw rate follows each gyro sample (the process noise
+  lets it), so fused as a rate it taught the bias only against one sample.
 * ``stationary_hold``: the zero-rate update is held at every IMU sample for
   as long as the vehicle stands (from a radar pair that says so until the
   next that does not, or until the IMU itself sees the start, see
@@ -309,17 +315,20 @@ class FusionFilter:
         ``yaw_measured`` False: ``wz`` is the gyro's turn (the registration's
         rotation prior), not a radar measurement, so only (vx, vy) are fused;
         with ``radar_yaw_until_stop``, ``own_wz`` (the radar's own de-skewed
-        yaw rate of that pair, when measured) is fused in its place on a
-        moving pair until a stop has taught the bias.
+        yaw rate of that pair, when measured) is fused on a moving pair until
+        a stop has taught the bias: with ``radar_yaw_as_bias`` as the bias,
+        ``wz - own_wz``, else in the place of ``wz``.
         ``pair_dt``: the time between the pair's scans, for
         ``radar_mean_velocity`` (the velocity is the mean over that interval).
         """
         self._predict_to(t)
         speed = float(np.hypot(vx, vy))
-        yaw = wz
+        yaw, disagreement = wz, None
         if not yaw_measured and self.wants_radar_yaw and speed >= self._config.stationary_speed:
             self._moved_unlearned = True
-            if own_wz is not None:
+            if own_wz is not None and self._config.radar_yaw_as_bias:
+                disagreement = wz - own_wz  # the gyro's rate over the pair less the radar's: the bias
+            elif own_wz is not None:
                 yaw, yaw_measured = own_wz, True
         rows = [VX, VY, WZ] if yaw_measured else [VX, VY]
         z = np.array([[vx], [vy], [yaw]])[: len(rows)]
@@ -329,6 +338,8 @@ class FusionFilter:
             h[:2] = self._mean_velocity_rows(0.5 * pair_dt)
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
+        if disagreement is not None:
+            self._kf.update(np.array([[disagreement]]), R=np.array([[self._config.radar_yaw_noise**2]]), H=self._h_bias)
         # a pair that began before the IMU saw the vehicle start is not a stop
         still = self._still_pair(speed) and t - pair_dt >= self._moved_at
         if not still:
