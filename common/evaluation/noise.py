@@ -11,6 +11,10 @@ from these measurements, made by a command anyone can rerun on their own data:
   the noise of the good ones);
 * IMU: the spread of the readings while the ground truth stands still, each
   stop's mean removed (that mean is the bias, not noise);
+* the radar's own yaw (``KalmanConfig.radar_yaw_noise``): its rate over each
+  span (:mod:`fdrio.radar.deskewed_yaw`) against the ground truth's over the
+  same span, as a robust standard deviation, on every pair that measures it
+  by the configuration's rules (:func:`fdrio.pipeline.own_yaw_throughout`);
 * motion (process noise): the random-walk densities of the yaw rate and of
   the body accelerations along the ground truth, ``mean(dx^2) / dt`` of their
   increments at the ground truth's own rate.
@@ -50,6 +54,9 @@ class NoiseFigures:
     #: random-walk densities along the ground truth: yaw rate (rad^2/s^3),
     #: body accelerations ax, ay (m^2/s^5)
     motion_density: tuple[float, float, float]
+    #: the radar's own yaw rate over its spans, robust std (rad/s), and how many spans
+    radar_yaw_std: float = float("nan")
+    radar_yaw_spans: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -77,6 +84,22 @@ def radar_velocity_errors(measurements: list[RadarMeasurement], gt: PoseSeries) 
         rows.append((m.vx - dx / dt, m.vy - dy / dt, m.wz - dyaw / dt))
         measured.append(m.yaw_measured)
     return np.array(rows).reshape(-1, 3), np.array(measured, dtype=bool)
+
+
+def radar_yaw_errors(spans: list[tuple[float, float, RadarMeasurement]], gt: PoseSeries) -> NDArray[np.float64]:
+    """Per span (its first scan's time, the gyro's turn over it, the pair's
+    measurement with ``own_wz``): the radar's own turn rate over the span
+    less the ground truth's. The radar's turn is recovered from what the pair
+    carries (``own_wz`` is the pair's gyro rate ``wz`` plus the radar's turn
+    over the span less the gyro's, per second of it), so this is exactly what
+    the filter's bias measurement ``wz - own_wz`` is off by, but for the
+    gyro's own noise averaged over the span."""
+    errors = []
+    for start, gyro_turn, m in spans:
+        span_dt = m.t - start
+        _, _, yaw = interpolate_poses(gt.t, gt.x, gt.y, gt.yaw, [start, m.t])
+        errors.append(float(m.own_wz) - m.wz + gyro_turn / span_dt - float(wrap_angle(yaw[1] - yaw[0])) / span_dt)
+    return np.array(errors)
 
 
 def _speed(gt: PoseSeries) -> NDArray[np.float64]:
@@ -128,9 +151,11 @@ def motion_densities(gt: PoseSeries) -> tuple[float, float, float]:
     return density(yaw_rate, step), density(accel_x, step_a), density(accel_y, step_a)
 
 
-def measure_noise(sequence: str, measurements: list[RadarMeasurement], imu: ImuSeries | None, gt: PoseSeries) -> NoiseFigures:
-    """All the figures of one sequence."""
+def measure_noise(sequence: str, measurements: list[RadarMeasurement], imu: ImuSeries | None, gt: PoseSeries,
+                  own_yaw_spans: list[tuple[float, float, RadarMeasurement]] | None = None) -> NoiseFigures:
+    """All the figures of one sequence (the radar's own yaw from ``own_yaw_spans``, see :func:`radar_yaw_errors`)."""
     errors, measured = radar_velocity_errors(measurements, gt)
     radar = (robust_std(errors[:, 0]), robust_std(errors[:, 1]), robust_std(errors[measured, 2]))
     imu_std, n_imu = imu_standstill_noise(imu, gt) if imu is not None else ((float("nan"),) * 3, 0)
-    return NoiseFigures(sequence, radar, int(errors.shape[0]), imu_std, n_imu, motion_densities(gt))
+    own = radar_yaw_errors(own_yaw_spans or [], gt)
+    return NoiseFigures(sequence, radar, int(errors.shape[0]), imu_std, n_imu, motion_densities(gt), robust_std(own), int(own.size))

@@ -6,18 +6,20 @@ The streaming services import the same pieces, so a streamed run and
 
 from .estimator import FusedState, Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, selected_scans, sensor_events
-from .offline import RunResult, StageTimes, cart_resolution, initial_pose, refuse, run_offline
+from .offline import OwnYawSpan, RunResult, StageTimes, cart_resolution, initial_pose, own_yaw_throughout, refuse, run_offline
 
 __all__ = [
     "FusedState",
     "Fusion",
     "ImuEvent",
+    "OwnYawSpan",
     "RunResult",
     "ScanEvent",
     "StageTimes",
     "cart_resolution",
     "clipped_imu",
     "initial_pose",
+    "own_yaw_throughout",
     "refuse",
     "run_offline",
     "selected_scans",

@@ -235,6 +235,38 @@ def _with_own_yaw(
     return True
 
 
+#: a pair's radar own yaw with its span: (the span's first scan time, the gyro's turn over the span, the measurement)
+OwnYawSpan = tuple[float, float, RadarMeasurement]
+
+
+def own_yaw_throughout(reader: SequenceReader, config: FdrioConfig, run: RunResult, *, workers: int | None = None,
+                       progress: bool = True) -> list[OwnYawSpan]:
+    """Every pair of ``run`` (made with ``config`` on ``reader``) that
+    measures the radar's own yaw by ``config``'s rules, after a stop too,
+    with its span: what ``fdrio noise`` measures that yaw's error on. Why
+    after the stops as well: a drive that starts parked measures it nowhere,
+    and the error of the yaw a drive that never stops leans on is a
+    property of the radar, not of where the stops fall."""
+    scan_events = [e for e in sensor_events(reader, config) if isinstance(e, ScanEvent)]
+    gyro = gyro_integral(reader, config, scan_events)
+    if gyro is None:
+        return []
+    outputs = list(run.radar_outputs)
+    paths = [e.path for e in scan_events]
+    _with_own_yaw(reader, config, cart_resolution(config, reader.format_name), paths, outputs, float("inf"), gyro,
+                  workers=workers or os.cpu_count() or 1, progress=progress)
+    index_at = {t: i for i, (t, _) in enumerate(outputs)}
+    spans = []
+    for i, (_, m) in enumerate(outputs):
+        if m is None or m.own_wz is None or m.t_prev not in index_at:
+            continue
+        start = span_start(config.radar, i, index_at[m.t_prev])
+        turn = gyro.turn(outputs[start][0], m.t) if start is not None else None
+        if turn is not None:
+            spans.append((outputs[start][0], turn, m))
+    return spans
+
+
 def _fused(config: FdrioConfig, events: list[ImuEvent | ScanEvent], radar_outputs: list[tuple[float, RadarMeasurement | None]],
            t0: float, gt: PoseSeries | None) -> Fusion:
     """A fusion fed ``events`` in order, each scan with its radar output."""
