@@ -36,7 +36,12 @@ def _refined(config: FdrioConfig) -> FdrioConfig:
     counts once it has lasted 1.5 s: rolling stops teach nothing; a
     standstill the data begin with counts at once, ``stationary_hold_at_start``;
     what its last moments taught is taken back when it ends, see
-    ``KalmanConfig.stationary_rollback``); the radar
+    ``KalmanConfig.stationary_rollback``); until a stop has taught it,
+    the radar's own de-skewed yaw over spans of eight scans, each scan at
+    its own velocity, fused as a measurement of the bias
+    (``KalmanConfig.radar_yaw_until_stop``, whose companions
+    ``radar_yaw_as_bias`` and ``RadarConfig.own_yaw_scan_velocities`` are
+    on by default: alone they do nothing); the radar
     velocity fused as the mean over its pair; the rotating-frame term; the
     trapezoid rule between events; the radar noise as ``fdrio noise``
     measures it (:data:`MEASURED_RADAR_NOISE`)."""

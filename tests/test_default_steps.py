@@ -26,7 +26,8 @@ def test_the_last_step_is_the_default_and_each_step_changes_one_switch() -> None
     changed = [_differences(before, after) for before, after in zip(configs, configs[1:])]
     assert changed == [{"radar.gyro_prior"}, {"kalman.stationary_hold"}, {"kalman.radar_mean_velocity"}, {"kalman.integration"},
                        {"kalman.radar_noise"}, {"kalman.stationary_hold_after_s"}, {"kalman.stationary_rollback"},
-                       {"kalman.stationary_hold_at_start"}, {"kalman.radar_yaw_until_stop"}]
+                       {"kalman.stationary_hold_at_start"}, {"kalman.radar_yaw_until_stop"},
+                       {"radar.own_yaw_scan_velocities"}, {"kalman.radar_yaw_as_bias"}]
 
 
 def test_ablation_steps_scores_every_step(short_drives: dict[str, Path], tmp_path: Path, capsys) -> None:

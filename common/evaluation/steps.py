@@ -20,8 +20,11 @@ one's effect on their own data, in the order they were added:
 9. + a standstill the data begin with counts at once (a parked car is not
    rolling);
 10. + the radar's own de-skewed yaw fused until a stop has taught the bias
-    (a drive that starts moving has no stop to learn it from): the default
-    preset.
+    (a drive that starts moving has no stop to learn it from);
+11. + each scan of that yaw's span de-skewed at its own velocity (a car
+    speeding up was swept faster at the span's end than at its start);
+12. + that yaw fused as a measurement of the gyro bias rather than of the
+    yaw rate: the default preset.
 
 The radar front end runs twice (with and without the gyro's turn); the filter
 variants re-fuse those outputs.
@@ -46,7 +49,9 @@ def _first_refined(config: FdrioConfig) -> None:
     config.kalman = dataclasses.replace(
         config.kalman, stationary_hold=False, stationary_hold_after_s=0.0, stationary_rollback=False, stationary_hold_at_start=False,
         radar_yaw_until_stop=False, radar_mean_velocity=False, integration="hold", radar_noise=FdrioConfig().kalman.radar_noise,
+        radar_yaw_as_bias=False,
     )
+    config.radar = dataclasses.replace(config.radar, own_yaw_scan_velocities=False)
 
 
 def _set(section: str, **changes: object) -> Change:
@@ -67,7 +72,9 @@ STEPS: tuple[tuple[str, Change], ...] = (
     ("+ a stop counts after 1.5 s", _set("kalman", stationary_hold_after_s=1.5)),
     ("+ the stop's end rolled back", _set("kalman", stationary_rollback=True)),
     ("+ a standstill at the start counts at once", _set("kalman", stationary_hold_at_start=True)),
-    (f"+ the radar's own yaw until the first stop (= {DEFAULT_PRESET})", _set("kalman", radar_yaw_until_stop=True)),
+    ("+ the radar's own yaw until the first stop", _set("kalman", radar_yaw_until_stop=True)),
+    ("+ each scan of its span at its own velocity", _set("radar", own_yaw_scan_velocities=True)),
+    (f"+ that yaw as a measurement of the bias (= {DEFAULT_PRESET})", _set("kalman", radar_yaw_as_bias=True)),
 )
 
 
