@@ -260,8 +260,13 @@ class KalmanConfig:
     #: with ``radar_noise[2]``
     radar_yaw_as_bias: bool = True
     #: with ``radar_yaw_as_bias``: the standard deviation of the radar's own
-    #: yaw, rad/s, as ``fdrio noise`` measures it (README, "Noise figures")
-    radar_yaw_noise: float = 0.0026
+    #: yaw over its spans, rad/s, as ``fdrio noise`` measures it on five
+    #: simulated drives (README, "Noise figures": 0.00045). Its error follows
+    #: the scene, so it is not white: 0.0026 (the pair's radar yaw noise)
+    #: measured level with it on twenty moving-start drives, better on both
+    #: numbers on 8 and worse on 6 (README, "Presets"), and the measured
+    #: value stays, chosen on drives the comparison did not use
+    radar_yaw_noise: float = 0.00045
     #: how the fused velocity is integrated between two events: "hold" (the
     #: velocity after the earlier event over the whole interval) or
     #: "trapezoid" (the mean of the velocities after both events: exact for a

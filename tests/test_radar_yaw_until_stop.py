@@ -59,11 +59,13 @@ def test_fused_as_the_bias_each_pairs_own_yaw_teaches_it_as_much_as_its_noise_al
     """``radar_yaw_as_bias``: after 5 s (20 pairs) the bias's standard
     deviation is the radar yaw noise over the square root of 20, as for
     20 independent measurements of it (measured: 5.93e-4 against 5.81e-4;
-    the random walk adds the rest); fused as the yaw rate instead, the
-    filter's rate follows the gyro's samples and each pair taught the
-    bias against one sample's noise: 2.0e-3 (measured), over three times
-    as wide, and the estimate is farther off too."""
-    as_bias, as_rate = _default(), _default(radar_yaw_as_bias=False)
+    the random walk adds the rest); fused as the yaw rate instead, at the
+    same noise (``radar_noise[2]``, 0.0026 rad/s), the filter's rate
+    follows the gyro's samples and each pair taught the bias against one
+    sample's noise: 2.0e-3 (measured), over three times as wide, and the
+    estimate is farther off too."""
+    same = apply_preset(FdrioConfig(), "refined").kalman.radar_noise[2]
+    as_bias, as_rate = _default(radar_yaw_noise=same), _default(radar_yaw_as_bias=False)
     for kf in (as_bias, as_rate):
         _drive(kf, [], 5.0, own_wz=0.0)
     independent = as_bias._config.radar_yaw_noise / np.sqrt(5.0 / PAIR_S)
