@@ -7,11 +7,13 @@ simulated drive (``fdrio.pipeline.own_yaw_throughout``).
 from __future__ import annotations
 
 import copy
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fdrio.cli.noise import radar_yaw_noise_line
 from fdrio.config import FdrioConfig
 from fdrio.datasets.base import PoseSeries
 from fdrio.datasets.registry import open_sequence
@@ -74,3 +76,9 @@ def test_a_drive_measures_the_radar_yaw_on_every_straight_pair_its_rules_pick(sh
     for start, _, m in spans:
         assert index[m.t] % config.radar.own_yaw_every == 0 and index[m.t] - index[start] == config.radar.own_yaw_span
     assert np.median(np.abs(radar_yaw_errors(spans, reader.ground_truth()))) < 0.25 * BIAS
+
+
+def test_the_snippet_says_why_it_has_no_radar_yaw_noise_rather_than_printing_nan() -> None:
+    assert tomllib.loads(radar_yaw_noise_line(0.00044839)) == {"radar_yaw_noise": 0.0004484}
+    assert tomllib.loads(radar_yaw_noise_line(float("nan"))) == {}
+    assert "radar_yaw_until_stop" in radar_yaw_noise_line(float("nan"))

@@ -67,12 +67,21 @@ def run(args: argparse.Namespace) -> int:
     yaw_noise = float(np.median(yaw_stds)) if yaw_stds else float("nan")
     print("\nmedian over the sequences, as [kalman] settings:")
     print(f"radar_noise = [{_list(pooled['radar_std'])}]")
-    print(f"radar_yaw_noise = {yaw_noise:.4g}")
+    print(radar_yaw_noise_line(yaw_noise))
     print(f"imu_noise = [{_list(pooled['imu_std'])}]")
     print(f"# process_noise for wz, ax, ay: {_list(pooled['motion_density'], '.3g')}")
     if args.json:
         args.json.write_text(json.dumps({"sequences": [r.to_dict() for r in rows], "median": {**pooled, "radar_yaw_std": yaw_noise}}, indent=2) + "\n")
     return 0
+
+
+def radar_yaw_noise_line(noise: float) -> str:
+    """The snippet's ``radar_yaw_noise`` line, or a TOML comment saying why
+    there is none (a NaN would not parse): no pair measured the radar's own
+    yaw, which needs an IMU and ``kalman.radar_yaw_until_stop``."""
+    if np.isfinite(noise):
+        return f"radar_yaw_noise = {noise:.4g}"
+    return "# radar_yaw_noise: not measured (no pair measures the radar's own yaw: it needs an IMU and kalman.radar_yaw_until_stop)"
 
 
 def _triple(values, fmt: str = ".4f") -> str:
