@@ -76,6 +76,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..config import RadarConfig
 from ..datasets.base import RadarScan
@@ -109,14 +110,14 @@ class DeskewedYaw:
         config = front_end.config
         self._deskewer = Deskewer(config.image_size, front_end.resolution, config.turn_interpolation, config.doppler_beta)
 
-    def _prepared(self, scan: RadarScan, velocity: Velocity, spectrum: bool) -> PreparedScan:
-        """``scan`` de-skewed at ``velocity``, with its half-size search images;
-        ``spectrum`` False for the later scan, which is only correlated turned."""
-        image = self._deskewer(self.front_end.cartesian(scan), SweepTiming.of_scan(scan), velocity)
-        prepared = self.front_end.prepare_image(
-            image, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, rotation=False, spectrum=spectrum
+    def _deskewed(self, scan: RadarScan, image: NDArray[np.float32], velocity: Velocity, spectrum: bool) -> PreparedScan:
+        """``scan``'s cartesian ``image`` de-skewed at ``velocity``, without
+        the search images; ``spectrum`` False for the later scan, which is
+        only correlated turned."""
+        deskewed = self._deskewer(image, SweepTiming.of_scan(scan), velocity)
+        return self.front_end.prepare_image(
+            deskewed, scan.timestamp, float(scan.azimuth_times[-1]), scan.source, rotation=False, spectrum=spectrum
         )
-        return self.front_end.with_search_images(prepared)
 
     def turn(self, earlier: RadarScan, later: RadarScan, velocity: Velocity, around: float, pair_dt: float | None = None) -> float:
         """The turn (rad, counter-clockwise) from ``earlier`` to ``later``,
@@ -129,13 +130,16 @@ class DeskewedYaw:
         ``earlier`` is then de-skewed at its own velocity instead
         (:func:`velocity_at_span_start`, from the span's translation at
         ``around`` on the images de-skewed at ``velocity``)."""
-        first, second = self._prepared(earlier, velocity, spectrum=True), self._prepared(later, velocity, spectrum=False)
+        image = self.front_end.cartesian(earlier)
+        first = self._deskewed(earlier, image, velocity, spectrum=True)
+        second = self.front_end.with_search_images(self._deskewed(later, self.front_end.cartesian(later), velocity, spectrum=False))
         span_dt = later.timestamp - earlier.timestamp
-        if pair_dt is not None and span_dt > pair_dt > 0.0:
+        if pair_dt is not None and span_dt > pair_dt > 0.0:  # the first rendering only gives the span's translation
             chord = unturned_shift(self.front_end.translation(first, second, around).shift, first.heading)
             resolution = self.front_end.resolution
             start = velocity_at_span_start(velocity, (chord[0] * resolution, chord[1] * resolution), around, span_dt, pair_dt)
-            first = self._prepared(earlier, start, spectrum=True)
+            first = self._deskewed(earlier, image, start, spectrum=True)
+        first = self.front_end.with_search_images(first)
         spacing, angle, inside = np.radians(TRIAL_SPACING_DEG), around, True
         centrings = self.front_end.config.own_yaw_centrings
         for k in range(centrings):  # each around the last vertex, all but the last at half size: the module's "Why twice"
