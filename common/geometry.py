@@ -20,6 +20,13 @@ def wrap_angle(angle: ArrayLike) -> FloatArray:
     return (np.asarray(angle, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def turned(x: float, y: float, angle: float) -> tuple[float, float]:
+    """The 2-vector (x, y) turned counter-clockwise by ``angle`` (rad): a
+    chord measured in one frame, seen from a frame turned by ``-angle``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return c * x - s * y, s * x + c * y
+
+
 def se2_matrix(x: float, y: float, yaw: float) -> FloatArray:
     """Homogeneous 3x3 matrix of a planar pose."""
     c, s = np.cos(yaw), np.sin(yaw)

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from ..datasets.base import ImuSeries, PoseSeries
 from ..geometry import interpolate_poses, relative, wrap_angle
+from ..radar.deskewed_yaw import OwnYawSpan
 from ..radar.odometry import RadarMeasurement
 
 #: ground-truth speed below which the vehicle counts as standing still, m/s
@@ -86,7 +87,7 @@ def radar_velocity_errors(measurements: list[RadarMeasurement], gt: PoseSeries) 
     return np.array(rows).reshape(-1, 3), np.array(measured, dtype=bool)
 
 
-def radar_yaw_errors(spans: list[tuple[float, float, RadarMeasurement]], gt: PoseSeries) -> NDArray[np.float64]:
+def radar_yaw_errors(spans: list[OwnYawSpan], gt: PoseSeries) -> NDArray[np.float64]:
     """Per span (its first scan's time, the gyro's turn over it, the pair's
     measurement with ``own_wz``): the radar's own turn rate over the span
     less the ground truth's. The radar's turn is recovered from what the pair
@@ -152,7 +153,7 @@ def motion_densities(gt: PoseSeries) -> tuple[float, float, float]:
 
 
 def measure_noise(sequence: str, measurements: list[RadarMeasurement], imu: ImuSeries | None, gt: PoseSeries,
-                  own_yaw_spans: list[tuple[float, float, RadarMeasurement]] | None = None) -> NoiseFigures:
+                  own_yaw_spans: list[OwnYawSpan] | None = None) -> NoiseFigures:
     """All the figures of one sequence (the radar's own yaw from ``own_yaw_spans``, see :func:`radar_yaw_errors`)."""
     errors, measured = radar_velocity_errors(measurements, gt)
     radar = (robust_std(errors[:, 0]), robust_std(errors[:, 1]), robust_std(errors[measured, 2]))

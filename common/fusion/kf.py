@@ -95,6 +95,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import KalmanConfig
+from ..geometry import turned
 from .model import AX, AY, BIAS, VX, VY, WZ, process_noise, transition_matrix
 from .stillness import StillnessWatch
 
@@ -334,7 +335,7 @@ class FusionFilter:
         z = np.array([[vx], [vy], [yaw]])[: len(rows)]
         h = self._h_radar[: len(rows)].copy()
         if self._config.radar_mean_velocity and pair_dt > 0.0:
-            z[:2] = _turned(z[:2], -0.5 * wz * pair_dt)
+            z[0, 0], z[1, 0] = turned(z[0, 0], z[1, 0], -0.5 * wz * pair_dt)  # the chord, in the mid-pair frame
             h[:2] = self._mean_velocity_rows(0.5 * pair_dt)
         r = self._radar_noise(quality)[np.ix_(range(len(rows)), range(len(rows)))]
         self._kf.update(z, R=r, H=h)
@@ -500,13 +501,6 @@ def small_inverse(m: FloatArray) -> FloatArray:
         adjugate = [[co_a, c * h - b * i, b * f - c * e], [co_b, a * i - c * g, c * d - a * f], [co_c, b * g - a * h, a * e - b * d]]
         return np.array(adjugate) / (a * co_a + b * co_b + c * co_c)
     return np.linalg.inv(m)
-
-
-def _turned(v: FloatArray, angle: float) -> FloatArray:
-    """A 2-vector (column) turned counter-clockwise by ``angle``: the pair's
-    chord, measured in the earlier scan's frame, in the mid-pair frame."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c * v[0, 0] - s * v[1, 0]], [s * v[0, 0] + c * v[1, 0]]])
 
 
 def quality_noise_scale(quality: float, typical: float) -> float:

@@ -6,13 +6,12 @@ The streaming services import the same pieces, so a streamed run and
 
 from .estimator import FusedState, Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, selected_scans, sensor_events
-from .offline import OwnYawSpan, RunResult, StageTimes, cart_resolution, initial_pose, own_yaw_throughout, refuse, run_offline
+from .offline import RunResult, StageTimes, cart_resolution, initial_pose, own_yaw_throughout, refuse, run_offline
 
 __all__ = [
     "FusedState",
     "Fusion",
     "ImuEvent",
-    "OwnYawSpan",
     "RunResult",
     "ScanEvent",
     "StageTimes",

@@ -22,7 +22,7 @@ from ..datasets.constants import RadarGeometry
 from ..datasets import constants
 from ..fusion.gyro import GyroIntegral
 from ..geometry import interpolate_poses
-from ..radar.deskewed_yaw import span_start, span_turn
+from ..radar.deskewed_yaw import OwnYawSpan, span_start, span_turn
 from ..radar.odometry import PreparedScan, RadarMeasurement
 from .estimator import Fusion
 from .events import ImuEvent, ScanEvent, clipped_imu, sensor_events
@@ -233,10 +233,6 @@ def _with_own_yaw(
                 radar_outputs[i] = (radar_outputs[i][0], measurement)
             bar.update(len(results))
     return True
-
-
-#: a pair's radar own yaw with its span: (the span's first scan time, the gyro's turn over the span, the measurement)
-OwnYawSpan = tuple[float, float, RadarMeasurement]
 
 
 def own_yaw_throughout(reader: SequenceReader, config: FdrioConfig, run: RunResult, *, workers: int | None = None,

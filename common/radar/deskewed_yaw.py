@@ -81,6 +81,7 @@ from numpy.typing import NDArray
 from ..config import RadarConfig
 from ..datasets.base import RadarScan
 from ..fusion.gyro import GyroIntegral
+from ..geometry import turned
 from .motion import Deskewer, SweepTiming, Velocity
 from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, unturned_shift
 
@@ -90,6 +91,11 @@ from .odometry import PreparedScan, RadarFrontEnd, RadarMeasurement, unturned_sh
 #: quarter degree apart places it, and a gyro bias up to 0.017 rad/s (a
 #: quarter degree in a 4 Hz pair) still falls between the outer two
 TRIAL_SPACING_DEG = 0.25
+
+
+#: a pair's own yaw with its span: (the span's first scan time, the gyro's
+#: turn over the span, the pair's measurement with ``own_wz``)
+OwnYawSpan = tuple[float, float, RadarMeasurement]
 
 
 def own_yaw_wanted(config: RadarConfig, measurement: RadarMeasurement, index: int) -> bool:
@@ -202,8 +208,8 @@ def velocity_at_span_start(pair: Velocity, chord: tuple[float, float], turn: flo
     their scans by the same half pair, so what the acceleration makes of
     each scan's de-skew is the same in both and cancels in their correlation.
     The yaw rate stays the pair's."""
-    c, s = np.cos(-0.5 * turn), np.sin(-0.5 * turn)
-    mean = ((c * chord[0] - s * chord[1]) / span_dt, (s * chord[0] + c * chord[1]) / span_dt)
+    mid_x, mid_y = turned(chord[0], chord[1], -0.5 * turn)
+    mean = (mid_x / span_dt, mid_y / span_dt)
     lever = span_dt / (0.5 * (span_dt - pair_dt))
     return (pair[0] - lever * (pair[0] - mean[0]), pair[1] - lever * (pair[1] - mean[1]), pair[2])
 
